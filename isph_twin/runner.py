@@ -83,7 +83,7 @@ def full_config(cfg):
     return values
 
 
-def run_case(cfg, out_dir=None, duration=None, progress=True):
+def run_case(cfg, out_dir=None, duration=None, progress=True, forcing=None):
     """Build ``cfg['case']`` and step it until ``t >= duration`` (default ``cfg['duration']``).
 
     Records ``case.observe(model)`` with t, step, dt, PPE iterations/residual and wall-clock time
@@ -92,6 +92,10 @@ def run_case(cfg, out_dir=None, duration=None, progress=True):
     ``'diverged'`` (``SimulationDiverged``; ``message`` says why), ``'failed'`` (out of memory,
     usually particles that left the domain) or ``'interrupted'`` (Ctrl-C).
     Raises :class:`ConfigError` for a configuration that cannot be built.
+
+    Scour cases (vertical_jet, seawall_overflow) step through the case (inflow, outlet, bed)
+    and also write the bed profile; ``forcing`` (a :class:`isph_twin.twin.Forcing`, e.g. from
+    a bag) then sets their driving input before every step.
     """
     cfg = full_config(cfg)
     if duration is not None:
@@ -116,7 +120,10 @@ def run_case(cfg, out_dir=None, duration=None, progress=True):
     model = case.model
     st = model.state
     n_fluid = int(np.count_nonzero(st.kind == sph.FLUID))
-    if n_fluid == 0:
+    scour = hasattr(case, 'bed')
+    if forcing is not None and not scour:
+        raise ConfigError(f'case {cfg["case"]!r} takes no input; only the scour cases do')
+    if n_fluid == 0 and not getattr(case, 'allows_dry', False):
         raise ConfigError(f'case {cfg["case"]!r} with solver.dx = {cfg["solver.dx"]} m has no '
                           'fluid particles (dx too large for the geometry?)')
     setup_s = time.perf_counter() - t_build
@@ -156,7 +163,9 @@ def run_case(cfg, out_dir=None, duration=None, progress=True):
     next_out = st.t + interval
     try:
         while st.t < duration:
-            info = model.step()
+            if forcing is not None:
+                forcing.apply(case, st.t)
+            info = case.step() if scour else model.step()
             if first_step_s is None:
                 first_step_s = time.perf_counter() - t0     # includes numba compilation
             st = model.state
@@ -238,6 +247,10 @@ def run_case(cfg, out_dir=None, duration=None, progress=True):
         'config': cfg,
         'out_dir': None if out_dir is None else os.path.abspath(out_dir),
     }
+    if scour:
+        summary['scour'] = scour_summary(case)
+        if forcing is not None:
+            summary['forcing'] = forcing.describe()
     summary = _jsonable(summary)
     if out_dir is not None:
         write_outputs(out_dir, summary, series, case)
@@ -267,6 +280,96 @@ def write_outputs(out_dir, summary, series, case):
     plot_series(os.path.join(out_dir, 'series.png'), series, case.name)
     if case.name == 'dam_break':
         plot_dam_break_front(os.path.join(out_dir, 'front.png'), series, case)
+    if hasattr(case, 'bed'):
+        write_profile_csv(os.path.join(out_dir, 'profile.csv'), case)
+        plot_profile(os.path.join(out_dir, 'profile.png'), case)
+        plot_scour_series(os.path.join(out_dir, 'scour.png'), series, case)
+
+
+def scour_summary(case):
+    """Maximum scour depth and position, ridge height, hole width and the sand balance."""
+    x, zb, zb0 = case.bed.profile()
+    depth = zb0 - zb
+    sc = case.bed.scour()
+    k = int(np.argmax(depth))
+    # width of the hole at half its depth, around the deepest point
+    width = None
+    if depth[k] > 0.0:
+        half = depth >= 0.5 * depth[k]
+        lo = k
+        while lo > 0 and half[lo - 1]:
+            lo -= 1
+        hi = k
+        while hi < depth.size - 1 and half[hi + 1]:
+            hi += 1
+        width = float(x[hi] - x[lo] + case.bed.dx)
+    n0, n = case.bed.n_initial, case.bed.n_total()
+    return {'max_depth': sc['max_depth'], 'x_at_max': sc['x_at_max'],
+            'max_ridge': sc['max_ridge'], 'width_at_half_depth': width,
+            'sand_initial': n0, 'sand_now': n, 'sand_mass_error': (n - n0) / n0,
+            'suspended': case.bed.n_suspended(), 'exported': case.bed.exported,
+            'bed_events': dict(case.bed.counts), 'idle_time': case.idle_time,
+            'u_bc_flat': case.bed.u_bc_flat, 'fall_velocity': case.bed.ws}
+
+
+def write_profile_csv(path, case):
+    """x, initial bed, current bed, scour depth (initial - current) [m]."""
+    x, zb, zb0 = case.bed.profile()
+    with open(path, 'w', newline='', encoding='utf-8') as f:
+        w = csv.writer(f)
+        w.writerow(['x', 'zb0', 'zb', 'scour_depth'])
+        for row in zip(x, zb0, zb, zb0 - zb):
+            w.writerow([repr(float(v)) for v in row])
+
+
+def plot_profile(path, case):
+    """Initial and current bed profile over the particles."""
+    from .core import sph
+    x, zb, zb0 = case.bed.profile()
+    st = case.state
+    fig = _figure(9.0, 4.5)
+    ax = fig.add_subplot(1, 1, 1)
+    for k, colour, label in ((sph.SAND, 'tan', 'bed sand'), (sph.SUSPENDED, 'saddlebrown',
+                                                             'suspended sand'),
+                             (sph.ROCK, '0.35', 'rock')):
+        m = st.kind == k
+        if m.any():
+            ax.scatter(st.pos[m, 0], st.pos[m, 1], s=2, c=colour, linewidths=0, label=label)
+    ax.step(x, zb0, where='mid', color='k', ls='--', lw=1, label='initial bed')
+    ax.step(x, zb, where='mid', color='C3', lw=1.5, label=f'bed at t = {st.t:.3g} s')
+    for g in case.geometry():
+        ax.plot(g[:, 0], g[:, 1], color='0.4', lw=1)
+    sc = case.bed.scour()
+    ax.set_title(f'{case.name}: max scour {100 * sc["max_depth"]:.1f} cm at x = '
+                 f'{sc["x_at_max"]:.3f} m, t = {st.t:.3g} s')
+    ax.set_xlabel('x [m]')
+    ax.set_ylabel('z [m]')
+    lo = min(float(zb.min()), float(zb0.min())) - 3 * case.bed.dx
+    hi = max(float(zb.max()), float(zb0.max())) + 5 * case.bed.dx
+    ax.set_ylim(lo, hi)
+    ax.set_xlim(float(x[0]) - case.bed.dx, float(x[-1]) + case.bed.dx)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc='lower right', fontsize='small', markerscale=4)
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def plot_scour_series(path, series, case):
+    """Maximum scour depth and its position against time, with the driving input."""
+    t = np.array([r['t'] for r in series])
+    fig = _figure(8.0, 6.0)
+    axes = [fig.add_subplot(3, 1, 1)]
+    axes += [fig.add_subplot(3, 1, k, sharex=axes[0]) for k in (2, 3)]
+    for ax, key, label in zip(axes, ('max_depth', 'x_at_max', 'drive'),
+                              ('max scour depth [m]', 'x of max depth [m]',
+                               'input (' + case.forcing_kind + ')')):
+        ax.plot(t, [r.get(key, np.nan) for r in series], '.-', ms=3)
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title(f'{case.name}: scour against time')
+    axes[-1].set_xlabel('t [s]')
+    fig.tight_layout()
+    fig.savefig(path)
 
 
 class _LiveCsv:

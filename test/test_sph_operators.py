@@ -379,19 +379,20 @@ def test_classify(case):
 
 
 def test_classify_synthetic():
-    """classify on hand-made inputs (exact): full number density but too few fluid neighbours
-    -> DIRICHLET; low number density -> DIRICHLET; walls and sand -> INACTIVE whatever their
-    number density; SUSPENDED treated as fluid."""
+    """classify on hand-made inputs (exact): full number density but too few PPE neighbours
+    -> DIRICHLET; low number density -> DIRICHLET; walls -> INACTIVE whatever their number
+    density; SUSPENDED treated as fluid; bed sand and rock are porous PPE particles (ACTIVE, or
+    DIRICHLET at a dry surface)."""
     m = sph.MIN_FLUID_NEIGHBOURS
-    kind = np.array([sph.FLUID, sph.FLUID, sph.FLUID, sph.SUSPENDED, sph.WALL, sph.SAND],
-                    np.int8)
-    numden = np.array([1.0, 1.0, 0.9, 1.0, 0.1, 1.0])
-    nfluid = np.array([m, m - 1, 20, 20, 0, 20], np.int64)
-    status = np.full(6, 99, np.int8)
+    kind = np.array([sph.FLUID, sph.FLUID, sph.FLUID, sph.SUSPENDED, sph.WALL, sph.SAND,
+                     sph.SAND, sph.ROCK], np.int8)
+    numden = np.array([1.0, 1.0, 0.9, 1.0, 0.1, 1.0, 0.5, 1.0])
+    nfluid = np.array([m, m - 1, 20, 20, 0, 20, 20, 20], np.int64)
+    status = np.full(8, 99, np.int8)
     nd = sph.classify(kind, numden, nfluid, 1.0, BETA, status)
     assert status.tolist() == [sph.ACTIVE, sph.DIRICHLET, sph.DIRICHLET, sph.ACTIVE,
-                               sph.INACTIVE, sph.INACTIVE]
-    assert nd == 2
+                               sph.INACTIVE, sph.ACTIVE, sph.DIRICHLET, sph.ACTIVE]
+    assert nd == 3
 
 
 def test_wall_normals(case):

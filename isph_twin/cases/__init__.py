@@ -6,12 +6,16 @@ from .basic import dam_break
 from .basic import hydrostatic
 from .basic import poiseuille
 from .basic import seepage
+from .scour import seawall_overflow
+from .scour import vertical_jet
 
 CASES = {
     'dam_break': dam_break,
     'hydrostatic': hydrostatic,
     'poiseuille': poiseuille,
     'seepage': seepage,
+    'vertical_jet': vertical_jet,
+    'seawall_overflow': seawall_overflow,
 }
 
 

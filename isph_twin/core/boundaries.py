@@ -11,6 +11,8 @@ then exactly u_in . n times the inlet width (per unit depth), in rows of dx.
 Outlet: mobile particles that cross a line (or leave a box) are removed.
 """
 
+import math
+
 import numpy as np
 
 from . import sph
@@ -35,6 +37,12 @@ class Inlet:
         self.xs = self.x0 + (np.arange(ncol) + 0.5) * self.dx
         self._row_z = None                        # z of the newest row
         self.injected = 0
+
+    def set_velocity(self, speed):
+        """Feed speed [m/s] (>= 0) along the inlet's direction; 0 holds the buffer still."""
+        if not math.isfinite(speed) or speed < 0.0:
+            raise ValueError(f'inlet speed must be finite and >= 0, got {speed}')
+        self.w = self.sign * float(speed)
 
     def initial_rows(self):
         """Positions that fill the buffer at t = 0 (depth_rows rows)."""
@@ -83,3 +91,97 @@ def remove_outside(model, x0, x1, z0, z1):
     n = int(np.count_nonzero(out))
     model.remove_particles(out)
     return n
+
+
+class CrestInlet:
+    """Horizontal velocity inlet on a weir crest: a buffer [x_far, x_edge] x [z0, z0 + n dx]
+    whose particles move at (u, 0), u > 0 towards +x, with a new column of n particles added
+    at x_far each time the newest column has moved one spacing. :meth:`set_flow` chooses the
+    depth n dx and u from a discharge per unit width q [m^2/s] and a depth h [m]
+    (n = max(1, round(h/dx)), u = q/(n dx), so the flux is q exactly); q = 0 stops the feed.
+    """
+
+    def __init__(self, x_far, z0, dx, columns=3, max_rows=1000):
+        self.dx = float(dx)
+        self.x_far = float(x_far)
+        self.x_edge = self.x_far + columns * self.dx
+        self.z0 = float(z0)
+        self.max_rows = int(max_rows)
+        self.rows = 0
+        self.u = 0.0
+        self.q = 0.0
+        self._col_x = self.x_far + 0.5 * self.dx
+        self.injected = 0
+
+    def set_flow(self, q, depth):
+        """Discharge per unit width q [m^2/s] through a depth ``depth`` [m]."""
+        if not (math.isfinite(q) and math.isfinite(depth)) or q < 0.0 or depth < 0.0:
+            raise ValueError(f'crest inlet: need finite q >= 0 and depth >= 0, got {q}, {depth}')
+        if q == 0.0 or depth == 0.0:
+            self.rows, self.u, self.q = 0, 0.0, 0.0
+            return
+        self.rows = min(self.max_rows, max(1, int(round(depth / self.dx))))
+        self.u = q / (self.rows * self.dx)
+        self.q = q
+
+    def in_buffer(self, pos, rows=None):
+        rows = self.rows if rows is None else rows
+        return (pos[:, 0] >= self.x_far) & (pos[:, 0] < self.x_edge) & \
+            (pos[:, 1] >= self.z0) & (pos[:, 1] < self.z0 + rows * self.dx)
+
+    def initial_rows(self):
+        """Positions filling the buffer at the current depth."""
+        xs = self.x_far + (np.arange(int(round((self.x_edge - self.x_far) / self.dx))) + 0.5) \
+            * self.dx
+        zs = self.z0 + (np.arange(self.rows) + 0.5) * self.dx
+        gx, gz = np.meshgrid(xs, zs, indexing='ij')
+        self._col_x = self.x_far + 0.5 * self.dx
+        return np.column_stack([gx.ravel(), gz.ravel()])
+
+    def apply(self, model, dt):
+        """After a step: impose u in the buffer, add columns as due. Returns particles added."""
+        if self.rows == 0:
+            return 0
+        st = model.state
+        buf = (st.kind == sph.FLUID) & self.in_buffer(st.pos)
+        st.vel[buf, 0] = self.u
+        st.vel[buf, 1] = 0.0
+        self._col_x += self.u * dt
+        added = 0
+        zs = self.z0 + (np.arange(self.rows) + 0.5) * self.dx
+        while self._col_x - self.x_far >= 1.5 * self.dx - 1e-12:
+            self._col_x -= self.dx
+            # the new column goes where the buffer has room (no particle within dx/2)
+            pos = np.column_stack([np.full(zs.size, self._col_x), zs])
+            near = _occupied(st.pos, st.kind, pos, 0.5 * self.dx)
+            pos = pos[~near]
+            if pos.shape[0]:
+                model.add_particles(pos, (self.u, 0.0))
+                st = model.state
+                added += pos.shape[0]
+        self.injected += added
+        return added
+
+
+def _occupied(pos, kind, targets, r):
+    """Which target points have a mobile particle within r."""
+    mob = (kind == sph.FLUID) | (kind == sph.SUSPENDED)
+    p = pos[mob]
+    out = np.zeros(targets.shape[0], bool)
+    for k, t in enumerate(targets):
+        d2 = np.sum((p - t) ** 2, axis=1)
+        out[k] = d2.size > 0 and d2.min() < r * r
+    return out
+
+
+def remove_outside_counted(model, x0, x1, z0, z1):
+    """Outlet for scour cases: remove water and suspended sand outside the box; returns
+    (water removed, sand removed)."""
+    st = model.state
+    x, z = st.pos[:, 0], st.pos[:, 1]
+    mob = (st.kind == sph.FLUID) | (st.kind == sph.SUSPENDED)
+    out = mob & ((x < x0) | (x > x1) | (z < z0) | (z > z1))
+    n_sand = int(np.count_nonzero(out & (st.kind == sph.SUSPENDED)))
+    n = int(np.count_nonzero(out))
+    model.remove_particles(out)
+    return n - n_sand, n_sand

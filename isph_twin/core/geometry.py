@@ -76,3 +76,23 @@ def make_state(fluid, walls, dx, rho0, fluid_vel=None, wall_normals=None):
     if wall_normals is not None:
         normal[nf:] = wall_normals
     return State(pos, vel, kind, mass, normal=normal)
+
+
+def solid_box(x0, x1, z0, z1, dx, faces='lrbt'):
+    """A solid block of wall particles (a structure: seawall, nozzle wall). Each particle gets
+    the normal of the nearest of the given faces (l, r, b, t), pointing from the water outside
+    that face into the block. Particles equidistant from two faces (the diagonals of the
+    block's convex corners) get no normal (0, 0): the water may pass such a corner on either
+    side, so their normal is estimated from the water at every step (solver). Returns
+    (positions, normals)."""
+    p = block(x0, x1, z0, z1, dx)
+    d = {'l': (p[:, 0] - x0, (1.0, 0.0)), 'r': (x1 - p[:, 0], (-1.0, 0.0)),
+         'b': (p[:, 1] - z0, (0.0, 1.0)), 't': (z1 - p[:, 1], (0.0, -1.0))}
+    use = [d[f] for f in faces]
+    dist = np.column_stack([u[0] for u in use])
+    dirs = np.array([u[1] for u in use])
+    dmin = dist.min(axis=1, keepdims=True)
+    near = np.abs(dist - dmin) < 1e-9 * max(dx, 1.0)
+    n = near.astype(float) @ dirs
+    n[near.sum(axis=1) > 1] = 0.0
+    return p, n

@@ -151,6 +151,10 @@ class ISPH:
         self.gamma_p = float(_cfg(cfg, 'porous.gamma_p'))
         self.ergun_a = float(_cfg(cfg, 'porous.ergun_a'))
         self.ergun_b = float(_cfg(cfg, 'porous.ergun_b'))
+        self.sand_eps = float(cfg.get('sand.porosity', 1.0))
+        self.sand_d = float(cfg.get('sand.grain_diameter', 1.0))
+        self.bed_gap = float(cfg.get('sand.water_gap', 0.8))
+        self.bed_guarded = 0
         self.px = float(period_x)
         self.x0 = float(x0)
         self.bounds = bounds
@@ -236,6 +240,12 @@ class ISPH:
         self._alloc()
         self.ppe.invalidate()
 
+    @property
+    def has_bed(self):
+        """Any fixed porous particles (bed sand, rock)?"""
+        k = self.state.kind
+        return bool(np.any((k == sph.SAND) | (k == sph.ROCK)))
+
     def _reorder(self):
         order = neighbours.cell_order(self.state.pos, self.rc, self.px, self.x0, self.bounds)
         self.state.permute(order)
@@ -254,9 +264,9 @@ class ISPH:
                                                   extent=self.bounds, work=self._nl_work)
         t1 = time.perf_counter()
         tm['neighbours'] = t1 - t0
-        if self.zones.shape[0]:
+        if self.zones.shape[0] or (self.sand_eps < 1.0 and np.any(st.kind == sph.SAND)):
             sph.porous_update(st.pos, st.kind, self.zones, self.nu, self.ergun_a, self.ergun_b,
-                              st.eps, self.res_a, self.res_b)
+                              st.eps, self.res_a, self.res_b, self.sand_eps, self.sand_d)
         self._start, self._nbr = start, nbr
         self._normals(start, nbr)
         sph.density_pass(st.pos, st.vel, st.kind, st.mass, self.nrm, start, nbr, self.h,
@@ -310,6 +320,9 @@ class ISPH:
                                  0.25 * self.dx, self.px)
         if guarded:
             warnings.append(f'wall guard moved {guarded} particles back in front of a wall')
+        if self.has_bed:
+            self.bed_guarded = sph.bed_guard(st.pos, st.vel, st.kind, start, nbr,
+                                             self.bed_gap * self.dx, self.px)
         st.t += dt
         st.step += 1
         self._check(res)
@@ -327,7 +340,7 @@ class ISPH:
         if missing is None:
             # walls are static: the mask only changes when particles are re-ordered or resized
             missing = self._missing_normals = (
-                (st.kind != sph.FLUID) & (st.kind != sph.SUSPENDED) & ~st.normal.any(axis=1))
+                (st.kind == sph.WALL) & ~st.normal.any(axis=1))
         if missing.any():
             sph.wall_normals(st.pos, st.kind, start, nbr, self.h, self.px, self.nrm)
             self.nrm[~missing] = st.normal[~missing]

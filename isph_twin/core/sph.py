@@ -47,6 +47,7 @@ FLUID = 0
 WALL = 1
 SAND = 2        # bed sand (fixed until it detaches; scour model)
 SUSPENDED = 3   # detached sand carried by the flow
+ROCK = 4        # fixed porous material that never erodes (rubble mound)
 
 # fewest fluid neighbours of a fluid particle with a PPE equation of its own
 MIN_FLUID_NEIGHBOURS = 4
@@ -68,7 +69,17 @@ def _sep(xi, zi, pos, j, periodic, px):
 
 @nb.njit(cache=True, inline='always')
 def _is_mobile(k):
+    """Particles that move (water and suspended sand)."""
     return k == FLUID or k == SUSPENDED
+
+
+@nb.njit(cache=True, inline='always')
+def _in_ppe(k):
+    """Particles with a pressure unknown and a (Darcy) velocity: everything but walls. Bed
+    sand and rock are porous continuum particles of the unified formulation: they take part in
+    the PPE, the viscous term and the corrector with their porosity and resistance, but their
+    skeleton does not move (:func:`advect` skips them)."""
+    return k != WALL
 
 
 @nb.njit(cache=True, parallel=True)
@@ -93,7 +104,7 @@ def density_pass(pos, vel, kind, mass, nrm, start, nbr, h, dx0, px, rho0, eta2, 
         xi = pos[i, 0]
         zi = pos[i, 1]
         ki = kind[i]
-        mob = _is_mobile(ki)
+        mob = _in_ppe(ki)
         r_ = mass[i] * w0
         nd = w0
         nf = 0
@@ -113,7 +124,7 @@ def density_pass(pos, vel, kind, mass, nrm, start, nbr, h, dx0, px, rho0, eta2, 
             w, g = w_and_gradw(math.sqrt(r2), h)
             r_ += mass[j] * w
             nd += w
-            mobj = _is_mobile(kind[j])
+            mobj = _in_ppe(kind[j])
             if mobj:
                 nf += 1
             else:
@@ -136,7 +147,7 @@ def density_pass(pos, vel, kind, mass, nrm, start, nbr, h, dx0, px, rho0, eta2, 
             dface = 1e30
             for s in range(start[i], start[i + 1]):
                 j = nbr[s]
-                if _is_mobile(kind[j]) or (nrm[j, 0] == 0.0 and nrm[j, 1] == 0.0):
+                if _in_ppe(kind[j]) or (nrm[j, 0] == 0.0 and nrm[j, 1] == 0.0):
                     continue
                 dx, dz = _sep(xi, zi, pos, j, periodic, px)
                 dn = -(nrm[j, 0] * dx + nrm[j, 1] * dz) - 0.5 * dx0
@@ -145,7 +156,7 @@ def density_pass(pos, vel, kind, mass, nrm, start, nbr, h, dx0, px, rho0, eta2, 
             dface = max(dface, 0.5 * dx0)
             for s in range(start[i], start[i + 1]):
                 j = nbr[s]
-                if _is_mobile(kind[j]):
+                if _in_ppe(kind[j]):
                     continue
                 dx, dz = _sep(xi, zi, pos, j, periodic, px)
                 r2 = dx * dx + dz * dz
@@ -181,11 +192,15 @@ def _inv2(mob, m00, m01, m11, out, i):
 
 
 @nb.njit(cache=True, parallel=True)
-def porous_update(pos, kind, zones, nu, ergun_a, ergun_b, eps, res_a, res_b):
-    """Porosity and Darcy-Forchheimer coefficients of each particle from rectangular zones.
+def porous_update(pos, kind, zones, nu, ergun_a, ergun_b, eps, res_a, res_b, sand_eps=1.0,
+                  sand_d=1.0):
+    """Porosity and Darcy-Forchheimer coefficients of each particle.
 
-    ``zones`` rows are (x0, x1, z0, z1, porosity, grain diameter); the last matching zone wins;
-    outside every zone eps = 1, a = b = 0. Ergun (1952) form, per unit mass:
+    Bed sand (kind SAND) has the bed porosity ``sand_eps`` and grain diameter ``sand_d``
+    wherever it is (the bed changes shape as it scours; water in the scour hole must not be
+    porous). Every other particle takes them from rectangular ``zones``, rows
+    (x0, x1, z0, z1, porosity, grain diameter), the last matching zone winning; outside every
+    zone eps = 1, a = b = 0. Ergun (1952) form, per unit mass:
         a = A nu (1 - eps)^2 / (eps^3 d^2),   b = B (1 - eps) / (eps^3 d).
     """
     n = pos.shape[0]
@@ -193,12 +208,16 @@ def porous_update(pos, kind, zones, nu, ergun_a, ergun_b, eps, res_a, res_b):
     for i in nb.prange(n):
         e = 1.0
         d = 1.0
-        for z in range(nzone):
-            x = pos[i, 0]
-            zz = pos[i, 1]
-            if zones[z, 0] <= x < zones[z, 1] and zones[z, 2] <= zz < zones[z, 3]:
-                e = zones[z, 4]
-                d = zones[z, 5]
+        if kind[i] == SAND:
+            e = sand_eps
+            d = sand_d
+        else:
+            for z in range(nzone):
+                x = pos[i, 0]
+                zz = pos[i, 1]
+                if zones[z, 0] <= x < zones[z, 1] and zones[z, 2] <= zz < zones[z, 3]:
+                    e = zones[z, 4]
+                    d = zones[z, 5]
         eps[i] = e
         if e < 1.0:
             res_a[i] = ergun_a * nu * (1.0 - e) ** 2 / (e ** 3 * d * d)
@@ -223,7 +242,7 @@ def predictor(kind, vel, lapv, eps, res_a, res_b, nu, gamma_p, gx, gz, dt, vhat,
     """
     n = kind.shape[0]
     for i in nb.prange(n):
-        if _is_mobile(kind[i]):
+        if _in_ppe(kind[i]):
             e = eps[i]
             cre = (1.0 + gamma_p * (1.0 - e) / e) / e
             sp = math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2)
@@ -247,7 +266,7 @@ def classify(kind, numden, nfluid, n0, beta, status):
     n = kind.shape[0]
     nd = 0
     for i in nb.prange(n):
-        if _is_mobile(kind[i]):
+        if _in_ppe(kind[i]):
             if numden[i] < beta * n0 or nfluid[i] < MIN_FLUID_NEIGHBOURS:
                 status[i] = DIRICHLET
                 nd += 1
@@ -267,10 +286,10 @@ def wall_normals(pos, kind, start, nbr, h, px, nrm):
     for i in nb.prange(n):
         nx = 0.0
         nz = 0.0
-        if not _is_mobile(kind[i]):
+        if not _in_ppe(kind[i]):
             for s in range(start[i], start[i + 1]):
                 j = nbr[s]
-                if not _is_mobile(kind[j]):
+                if not _in_ppe(kind[j]):
                     continue
                 dx, dz = _sep(pos[i, 0], pos[i, 1], pos, j, periodic, px)
                 w = w_c2(math.sqrt(dx * dx + dz * dz), h)
@@ -288,8 +307,13 @@ def wall_normals(pos, kind, start, nbr, h, px, nrm):
 def _neumann_jump(vhx, vhz, kci, rho0, dt, nx, nz, dx, dz):
     """P_w - P_i across a wall: the projection's Neumann condition
     dP/dn = rho0 (vhat - v_wall) . n / (dt k) applied over the normal distance n . (r_w - r_i)
-    (static wall, v_wall = 0; here dx, dz = r_i - r_w)."""
-    return rho0 / (dt * kci) * (vhx * nx + vhz * nz) * (-(nx * dx + nz * dz))
+    (static wall, v_wall = 0; here dx, dz = r_i - r_w). A wall particle whose face the
+    particle is not in front of (n . (r_w - r_i) <= 0, e.g. the top layer of a crest seen from
+    beside the crest's side face) says nothing about that particle's wall: no jump."""
+    dn = -(nx * dx + nz * dz)
+    if dn <= 0.0:
+        return 0.0
+    return rho0 / (dt * kci) * (vhx * nx + vhz * nz) * dn
 
 
 @nb.njit(cache=True, parallel=True)
@@ -342,7 +366,7 @@ def assemble_ppe(pos, kind, mass, start, nbr, status, vhat, kcoef, numden, eps, 
             r2 = dx * dx + dz * dz
             g = gradw_factor(math.sqrt(r2), h)
             vj = mass[j] / rho0
-            if _is_mobile(kind[j]):
+            if _in_ppe(kind[j]):
                 dv -= vj * g * ((vhat[i, 0] - vhat[j, 0]) * dx + (vhat[i, 1] - vhat[j, 1]) * dz)
                 kj = kcoef[j]
                 w = -2.0 * vi * vj * (2.0 * ki * kj / (ki + kj)) * g * r2 / (r2 + eta2)
@@ -358,7 +382,11 @@ def assemble_ppe(pos, kind, mass, start, nbr, status, vhat, kcoef, numden, eps, 
         div[i] = dv
         if si == ACTIVE:
             data[row] = diag
-            src = rho0 / dt * dv + alpha * eps[i] * rho0 * (1.0 - numden[i] / n0) / (dt * dt)
+            src = rho0 / dt * dv
+            if _is_mobile(kind[i]):
+                # density relaxation only where particles can move to relax it (not in the
+                # fixed skeleton of bed sand and rock)
+                src += alpha * eps[i] * rho0 * (1.0 - numden[i] / n0) / (dt * dt)
             rhs[i] = -vi * src + wall_src
         elif si == DIRICHLET:
             data[row] = dref
@@ -380,7 +408,7 @@ def wall_pressure(pos, kind, start, nbr, status, p, h, px, rho0, gx, gz, pw):
     n = pos.shape[0]
     periodic = px > 0.0
     for i in nb.prange(n):
-        if _is_mobile(kind[i]):
+        if _in_ppe(kind[i]):
             pw[i] = p[i]
             continue
         xi = pos[i, 0]
@@ -389,7 +417,7 @@ def wall_pressure(pos, kind, start, nbr, status, p, h, px, rho0, gx, gz, pw):
         den = 0.0
         for s in range(start[i], start[i + 1]):
             j = nbr[s]
-            if not _is_mobile(kind[j]):
+            if not _in_ppe(kind[j]):
                 continue
             dx, dz = _sep(xi, zi, pos, j, periodic, px)
             w = w_c2(math.sqrt(dx * dx + dz * dz), h)
@@ -417,7 +445,7 @@ def corrector(pos, kind, mass, start, nbr, status, p, vhat, kcoef, linv, linva, 
     n = pos.shape[0]
     periodic = px > 0.0
     for i in nb.prange(n):
-        if not _is_mobile(kind[i]):
+        if not _in_ppe(kind[i]):
             vel[i, 0] = 0.0
             vel[i, 1] = 0.0
             gradp[i, 0] = 0.0
@@ -432,7 +460,7 @@ def corrector(pos, kind, mass, start, nbr, status, p, vhat, kcoef, linv, linva, 
         nwall = 0
         for s in range(start[i], start[i + 1]):
             j = nbr[s]
-            if not _is_mobile(kind[j]):
+            if not _in_ppe(kind[j]):
                 nwall += 1
                 continue
             dx, dz = _sep(xi, zi, pos, j, periodic, px)
@@ -445,7 +473,7 @@ def corrector(pos, kind, mass, start, nbr, status, p, vhat, kcoef, linv, linva, 
         if nwall > 0 and status[i] == DIRICHLET:
             for s in range(start[i], start[i + 1]):
                 j = nbr[s]
-                if _is_mobile(kind[j]):
+                if _in_ppe(kind[j]):
                     continue
                 dx, dz = _sep(xi, zi, pos, j, periodic, px)
                 g = gradw_factor(math.sqrt(dx * dx + dz * dz), h)
@@ -496,7 +524,7 @@ def surface_pressure(pos, kind, mass, start, nbr, status, h, px, rho0, grav, dx0
     for i in nb.prange(n):
         gx = 0.0
         gz = 0.0
-        if _is_mobile(kind[i]):
+        if _in_ppe(kind[i]):
             for s in range(start[i], start[i + 1]):
                 j = nbr[s]
                 dx, dz = _sep(pos[i, 0], pos[i, 1], pos, j, periodic, px)
@@ -588,7 +616,7 @@ def wall_guard(pos, vel, kind, start, nbr, nrm, dx, gap, px):
         bz = 0.0
         for s in range(start[i], start[i + 1]):
             j = nbr[s]
-            if _is_mobile(kind[j]):
+            if _in_ppe(kind[j]):
                 continue
             nx = nrm[j, 0]
             nz = nrm[j, 1]
@@ -616,6 +644,50 @@ def wall_guard(pos, vel, kind, start, nbr, nrm, dx, gap, px):
                 vel[i, 0] -= vn * bx
                 vel[i, 1] -= vn * bz
             hits[i] = 1
+    return hits.sum()
+
+
+@nb.njit(cache=True, parallel=True)
+def bed_guard(pos, vel, kind, start, nbr, gap, px):
+    """Keep moving particles at least ``gap`` from the centres of the fixed porous particles
+    (bed sand, rock), whose skeleton water cannot enter as particles: a moving particle
+    closer than that is moved back along the line of centres and loses its velocity towards
+    the grain (as :func:`wall_guard`). Returns the number of particles corrected. The
+    positions are updated after the loop (gather, deterministic)."""
+    n = pos.shape[0]
+    periodic = px > 0.0
+    hits = np.zeros(n, np.int64)
+    shift = np.zeros((n, 2))
+    for i in nb.prange(n):
+        if not _is_mobile(kind[i]):
+            continue
+        sx = 0.0
+        sz = 0.0
+        for s in range(start[i], start[i + 1]):
+            j = nbr[s]
+            kj = kind[j]
+            if kj != SAND and kj != ROCK:
+                continue
+            dx, dz = _sep(pos[i, 0], pos[i, 1], pos, j, periodic, px)
+            d = math.sqrt(dx * dx + dz * dz)
+            if d < gap and d > 0.0:
+                sx += (gap - d) * dx / d
+                sz += (gap - d) * dz / d
+        if sx != 0.0 or sz != 0.0:
+            shift[i, 0] = sx
+            shift[i, 1] = sz
+            hits[i] = 1
+    for i in nb.prange(n):
+        if hits[i]:
+            sx = shift[i, 0]
+            sz = shift[i, 1]
+            a = math.sqrt(sx * sx + sz * sz)
+            pos[i, 0] += sx
+            pos[i, 1] += sz
+            vn = (vel[i, 0] * sx + vel[i, 1] * sz) / a
+            if vn < 0.0:
+                vel[i, 0] -= vn * sx / a
+                vel[i, 1] -= vn * sz / a
     return hits.sum()
 
 

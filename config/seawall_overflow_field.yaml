@@ -1,0 +1,25 @@
+# Overflow of a seawall onto a sand ground, field scale: crest 6 m above the landward ground
+# (of the order of the Kamaishi and Taro seawalls overtopped in 2011), 3 m crest, 36 m of
+# landward ground 3.6 m deep. 30 times config/seawall_overflow.yaml in every length
+# (Froude scaling: times and velocities x sqrt(30) = 5.48). Spacing 0.3 m.
+# The grains keep the seed's sand (d = 0.84 mm): sediment is NOT Froude-scaled (that would
+# need 25 mm grains), so the field run scours relatively more than the lab run.
+isph_twin:
+  ros__parameters:
+    case: seawall_overflow
+    duration: 30.0          # [s]
+    output_interval: 0.5    # [s]
+    idle_interval: 1.0      # [s]
+    solver:
+      dx: 0.3               # [m]
+      dt: 0.0
+      dt_max: 0.02
+    seawall:
+      forcing: water_level
+      crest_height: 6.0
+      crest_width: 3.0
+      land_length: 36.0
+      bed_depth: 3.6
+      water_level: 7.8      # [m] h1 = 1.8 m over the crest
+      inflow_depth: 0.9
+      ramp_time: 1.1        # [s] = 0.2 s x sqrt(30)

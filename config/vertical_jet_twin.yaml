@@ -1,0 +1,21 @@
+# Vertical jet, coarse "twin" configuration meant to keep up with real time on 2 cores:
+# spacing 2.5 cm (4 particles across B = 0.1 m), adaptive time step. Same physics as
+# config/vertical_jet.yaml; coarser, so the velocity next to the bed is sampled further from
+# it (see README, "Scour model"). Driven live by the `inflow` topic in the node.
+isph_twin:
+  ros__parameters:
+    case: vertical_jet
+    duration: 15.0
+    output_interval: 0.25
+    solver:
+      dx: 0.025             # [m]
+      dt: 0.0               # adaptive
+      dt_max: 0.006         # [s]
+      cfl: 0.25
+    vertical_jet:
+      nozzle_width: 0.1
+      velocity: 0.74
+      height_ratio: 5.0
+      tank_width: 1.2
+      bed_depth: 0.15
+      water_depth: 0.8

@@ -1,0 +1,380 @@
+"""Scour cases: a plane vertical jet on a sand bed (Akashi & Saito 1980, seed section 3.2) and
+the overflow of a seawall onto a sand ground (the application). Each is a model
+(:class:`isph_twin.core.solver.ISPH`), an erodible bed (:class:`isph_twin.core.sand.SandBed`),
+an inflow and an outlet, driven by one scalar input (the jet's inflow speed or the sea-side
+water level) and stepped by :meth:`ScourCase.step`.
+
+Coordinates: x horizontal, z up, metres; z = 0 is the initial bed surface (vertical jet) or
+the landward ground (seawall).
+"""
+
+from dataclasses import dataclass
+from dataclasses import field
+import math
+
+import numpy as np
+
+from ..core import boundaries
+from ..core import geometry as geo
+from ..core import sph
+from ..core.sand import SandBed
+from ..core.solver import ISPH
+from ..core.solver import State
+
+
+@dataclass
+class ScourStep:
+    """What one call of :meth:`ScourCase.step` did."""
+
+    dt: float
+    idle: bool
+    ppe_iterations: int = 0
+    ppe_residual: float = 0.0
+    n_surface: int = 0
+    amg_setup: bool = False
+    guarded: int = 0
+    n_particles: int = 0
+    timings: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
+    bed: dict = field(default_factory=dict)
+
+
+def _model_cfg(cfg):
+    return {k: v for k, v in cfg.items() if k.startswith(('solver.', 'porous.', 'sand.'))}
+
+
+def _state(parts, dx, rho0):
+    """State from (positions, kind, normals or None) parts."""
+    pos = np.concatenate([p for p, _, _ in parts])
+    kind = np.concatenate([np.full(p.shape[0], k, np.int8) for p, k, _ in parts])
+    normal = np.concatenate([np.zeros_like(p) if n is None else n for p, _, n in parts])
+    mass = np.full(pos.shape[0], rho0 * dx * dx)
+    return State(pos, np.zeros_like(pos), kind, mass, normal=normal)
+
+
+def _outside(points, boxes, margin):
+    """Mask of points outside every (x0, x1, z0, z1) box grown by ``margin``."""
+    keep = np.ones(points.shape[0], bool)
+    for x0, x1, z0, z1 in boxes:
+        keep &= ~((points[:, 0] > x0 - margin) & (points[:, 0] < x1 + margin)
+                  & (points[:, 1] > z0 - margin) & (points[:, 1] < z1 + margin))
+    return keep
+
+
+def _cells(length, dx, name):
+    n = int(round(length / dx))
+    if n < 1 or abs(n * dx - length) > 1e-6 * max(length, dx):
+        raise ValueError(f'{name} = {length} m is not a whole number of spacings dx = {dx} m')
+    return n
+
+
+class ScourCase:
+    """Common stepping of the scour cases: forcing -> ISPH step -> inflow, outlet, bed."""
+
+    name = None
+    forcing_kind = None          # 'inflow' or 'water_level'
+    allows_dry = False           # may start without water
+
+    def __init__(self, cfg, model, bed, outlet, geometry, info):
+        self.cfg = cfg
+        self.model = model
+        self.bed = bed
+        self.outlet = outlet                 # (x0, x1, z0, z1): mobile particles outside go
+        self.geometry_lines = geometry       # list of (name, (M, 2) polyline)
+        self.info = info
+        self.idle_speed = float(cfg['idle_speed'])
+        self.idle_interval = float(cfg['idle_interval'])
+        self.removed_water = 0
+        self.idle_time = 0.0
+
+    # -- to be provided by the cases
+    def _apply_forcing(self):
+        """Set the inflow for the current time; return the volume flux [m^2/s] fed now."""
+        raise NotImplementedError
+
+    def _after_step(self, dt):
+        raise NotImplementedError
+
+    # -- common
+    @property
+    def state(self):
+        return self.model.state
+
+    @property
+    def t(self):
+        return self.model.state.t
+
+    def is_idle(self, flux):
+        """No inflow and nothing moving faster than idle_speed: the state cannot change."""
+        if flux > 0.0 or self.idle_speed <= 0.0:
+            return False
+        return sph.max_speed(self.state.vel, self.state.kind) < self.idle_speed
+
+    def step(self):
+        flux = self._apply_forcing()
+        st = self.model.state
+        if self.is_idle(flux):
+            st.t += self.idle_interval
+            self.idle_time += self.idle_interval
+            return ScourStep(self.idle_interval, True, n_particles=st.n)
+        info = self.model.step()
+        self._after_step(info.dt)
+        w, s = boundaries.remove_outside_counted(self.model, *self.outlet)
+        self.removed_water += w
+        self.bed.exported += s
+        counts = self.bed.update(info.dt)
+        return ScourStep(info.dt, False, info.ppe_iterations, info.ppe_residual, info.n_surface,
+                         info.amg_setup, info.guarded, self.model.state.n, info.timings,
+                         info.warnings, counts)
+
+    def observe(self, model=None):
+        sc = self.bed.scour()
+        return {'max_depth': sc['max_depth'], 'x_at_max': sc['x_at_max'],
+                'max_ridge': sc['max_ridge'], 'suspended': self.bed.n_suspended(),
+                'sand_grains': self.bed.n_total(), 'drive': self.drive_value(),
+                'flux': self.current_flux()}
+
+    def geometry(self):
+        return [line for _, line in self.geometry_lines]
+
+
+# ------------------------------------------------------------------------------ vertical jet
+class VerticalJet(ScourCase):
+    """Plane jet of width B and speed u0 from a submerged nozzle h = (h/B) B above a sand bed
+    in a tank whose side walls are overflow weirs (outflow keeps the level steady).
+
+    The nozzle is a pipe of width B with solid walls, closed at the top; the inflow is a
+    velocity-inlet buffer under the cap (:class:`boundaries.Inlet`), so the pipe is a pump
+    that feeds u B per unit width into the pool. Water spilling over the tank walls leaves.
+    """
+
+    name = 'vertical_jet'
+    forcing_kind = 'inflow'
+
+    def __init__(self, cfg):
+        dx = cfg['solver.dx']
+        rho0 = cfg['solver.rho0']
+        layers = geo.wall_layers(dx, cfg['solver.h_factor'] * dx)
+        nb_ = _cells(cfg['vertical_jet.nozzle_width'], dx, 'vertical_jet.nozzle_width')
+        B = nb_ * dx
+        nw = int(round(cfg['vertical_jet.tank_width'] / dx))
+        if (nw - nb_) % 2:
+            nw += 1                   # nozzle edges on lattice lines: same parity as B/dx
+        W = nw * dx
+        Ds = max(1, int(round(cfg['vertical_jet.bed_depth'] / dx))) * dx
+        Hw = max(1, int(round(cfg['vertical_jet.water_depth'] / dx))) * dx
+        h = max(1, int(round(cfg['vertical_jet.height_ratio'] * B / dx))) * dx
+        T = 2 * layers * dx                      # nozzle wall thickness (support on each face)
+        pipe = max(B, 6 * dx)
+        z_cap = h + pipe
+        if z_cap + T > Hw - 2 * dx:
+            raise ValueError(f'the nozzle (exit {h:.3g} m, top {z_cap + T:.3g} m above the bed) '
+                             f'does not fit under the water surface at {Hw:.3g} m: raise '
+                             'vertical_jet.water_depth')
+        if W < B + 2 * T + 4 * dx:
+            raise ValueError('vertical_jet.tank_width is too small for the nozzle')
+        self.B, self.W, self.h, self.z_cap = B, W, h, z_cap
+        x_l, x_r = -W / 2, W / 2
+        t_wall = layers * dx
+        # walls: tank (side walls = weirs at the water depth), nozzle walls and cap
+        # bottom (with its corners) from geo.tank; the side walls are solid blocks with a top
+        # face, because water runs over them (weirs)
+        bot, bot_n = geo.tank(x_l, x_r, -Ds, -Ds, dx, layers)
+        sl, sl_n = geo.solid_box(x_l - t_wall, x_l, -Ds, Hw, dx, faces='lrt')
+        sr, sr_n = geo.solid_box(x_r, x_r + t_wall, -Ds, Hw, dx, faces='lrt')
+        tank = np.concatenate([bot, sl, sr])
+        tank_n = np.concatenate([bot_n, sl_n, sr_n])
+        lw, lw_n = geo.solid_box(-B / 2 - T, -B / 2, h, z_cap, dx, faces='lrb')
+        rw, rw_n = geo.solid_box(B / 2, B / 2 + T, h, z_cap, dx, faces='lrb')
+        cap, cap_n = geo.solid_box(-B / 2 - T, B / 2 + T, z_cap, z_cap + T, dx, faces='lrbt')
+        solids = [(-B / 2 - T, B / 2 + T, h, z_cap + T)]
+        pool = geo.block(x_l, x_r, 0.0, Hw, dx)
+        pool = pool[_outside(pool, solids, 0.25 * dx)]
+        self.inlet = boundaries.Inlet(-B / 2, B / 2, z_cap - 3 * dx, -1.0, dx, depth_rows=3)
+        self.inlet.set_velocity(0.0)
+        buf = self.inlet.initial_rows()
+        in_pipe = geo.block(-B / 2, B / 2, h, z_cap - 3 * dx, dx)
+        sand = geo.block(x_l, x_r, -Ds, 0.0, dx)
+        st = _state([(pool, sph.FLUID, None), (in_pipe, sph.FLUID, None),
+                     (buf, sph.FLUID, None), (sand, sph.SAND, None),
+                     (tank, sph.WALL, tank_n), (lw, sph.WALL, lw_n), (rw, sph.WALL, rw_n),
+                     (cap, sph.WALL, cap_n)], dx, rho0)
+        bounds = (x_l - t_wall - 0.5, x_r + t_wall + 0.5, -Ds - t_wall - 0.1,
+                  z_cap + T + Hw + 1.0)
+        model = ISPH(st, _model_cfg(cfg), bounds=bounds)
+        bed = SandBed(model, cfg, x_l, -Ds, nw, int(round((Ds + Hw) / dx)))
+        outlet = (x_l - t_wall, x_r + t_wall, -Ds - t_wall, bounds[3] - 0.5)
+        geometry = [
+            ('tank', np.array([[x_l, Hw], [x_l, -Ds], [x_r, -Ds], [x_r, Hw]])),
+            ('nozzle_left', np.array([[-B / 2 - T, z_cap + T], [-B / 2 - T, h], [-B / 2, h],
+                                      [-B / 2, z_cap], [B / 2, z_cap], [B / 2, h],
+                                      [B / 2 + T, h], [B / 2 + T, z_cap + T],
+                                      [-B / 2 - T, z_cap + T]])),
+        ]
+        info = {'B': B, 'u0': cfg['vertical_jet.velocity'], 'h': h, 'h_over_B': h / B,
+                'tank_width': W, 'bed_depth': Ds, 'water_depth': Hw, 'dx': dx,
+                'u_bc_flat': bed.u_bc_flat, 'fall_velocity': bed.ws,
+                'sand_particles': int(np.count_nonzero(st.kind == sph.SAND))}
+        super().__init__(cfg, model, bed, outlet, geometry, info)
+        self.speed = float(cfg['vertical_jet.velocity'])
+        self.ramp = float(cfg['vertical_jet.ramp_time'])
+
+    def set_speed(self, u):
+        """Jet exit speed [m/s] (>= 0) from now on."""
+        if not (isinstance(u, (int, float)) and math.isfinite(u)) or u < 0.0 or u > 20.0:
+            raise ValueError(f'jet speed must be finite, in [0, 20] m/s; got {u!r}')
+        self.speed = float(u)
+
+    def set_inflow(self, vx, vy, vz):
+        """An inflow velocity vector: the vertical nozzle takes its downward component
+        (vz <= 0; a horizontal component cannot be applied and is an error)."""
+        for name, v in (('x', vx), ('y', vy), ('z', vz)):
+            if not math.isfinite(v):
+                raise ValueError(f'inflow {name} component is not finite ({v!r})')
+        if vz > 0.0:
+            raise ValueError(f'inflow points up (linear.z = {vz} m/s); the vertical jet feeds '
+                             'downward (linear.z <= 0)')
+        if math.hypot(vx, vy) > 1e-6 * max(1.0, abs(vz)):
+            raise ValueError(f'inflow has a horizontal component ({vx}, {vy}) m/s; the nozzle '
+                             'is vertical')
+        self.set_speed(-vz)
+
+    def drive_value(self):
+        return self.speed
+
+    def current_flux(self):
+        return self.inlet.flux
+
+    def _apply_forcing(self):
+        ramp = 1.0 if self.ramp <= 0.0 else min(1.0, self.t / self.ramp)
+        self.inlet.set_velocity(self.speed * ramp)
+        return self.inlet.flux
+
+    def _after_step(self, dt):
+        self.inlet.apply(self.model, dt)
+
+
+# -------------------------------------------------------------------------- seawall overflow
+def honma_discharge(level, crest, c=0.35, g=9.81):
+    """Complete-overflow discharge per unit width [m^2/s] of Honma's weir formula,
+    q = c h1 sqrt(2 g h1), h1 = level - crest (0 when the level is below the crest); and the
+    critical depth on the crest, (q^2/g)^(1/3) (0.63 h1 for c = 0.35)."""
+    h1 = level - crest
+    if not h1 > 0.0:
+        return 0.0, 0.0
+    q = c * h1 * math.sqrt(2.0 * g * h1)
+    return q, (q * q / g) ** (1.0 / 3.0)
+
+
+class SeawallOverflow(ScourCase):
+    """An impermeable seawall (crest z_c above the landward ground, width w_c) with a sand
+    ground behind it and, optionally, a porous rubble mound at the landward toe.
+
+    The sea is not modelled: its water level eta(t) gives the overflow discharge by Honma's
+    complete-overflow formula (the land side drains freely), which enters through a horizontal
+    velocity inlet on the crest (:class:`boundaries.CrestInlet`) at the critical depth. The
+    nappe falls onto the ground and runs off the landward end (outlet). With
+    ``seawall.forcing = inflow`` an inflow velocity through ``seawall.inflow_depth`` drives it
+    instead.
+    """
+
+    name = 'seawall_overflow'
+    allows_dry = True
+
+    def __init__(self, cfg):
+        dx = cfg['solver.dx']
+        rho0 = cfg['solver.rho0']
+        self.g = cfg['solver.gravity']
+        layers = geo.wall_layers(dx, cfg['solver.h_factor'] * dx)
+        t_wall = layers * dx
+        zc = _cells(cfg['seawall.crest_height'], dx, 'seawall.crest_height') * dx
+        wc = max(_cells(cfg['seawall.crest_width'], dx, 'seawall.crest_width'),
+                 2 * layers) * dx
+        if wc < 4 * dx:
+            raise ValueError('seawall.crest_width must be at least 4 spacings')
+        nl = _cells(cfg['seawall.land_length'], dx, 'seawall.land_length')
+        L = nl * dx
+        Ds = max(1, int(round(cfg['seawall.bed_depth'] / dx))) * dx
+        self.zc, self.wc, self.L = zc, wc, L
+        self.forcing_kind = cfg['seawall.forcing']
+        self.c = cfg['seawall.weir_coefficient']
+        self.level = float(cfg['seawall.water_level'])
+        self.inflow_u = 0.0
+        self.inflow_depth = float(cfg['seawall.inflow_depth'])
+        self.ramp = float(cfg['seawall.ramp_time'])
+        wall, wall_n = geo.solid_box(-wc, 0.0, -Ds, zc, dx, faces='lrt')
+        bottom, bottom_n = geo.tank(-wc, L, -Ds, 0.0, dx, layers, left=False)
+        sand = geo.block(0.0, L, -Ds, 0.0, dx)
+        parts = [(sand, sph.SAND, None), (wall, sph.WALL, wall_n),
+                 (bottom, sph.WALL, bottom_n)]
+        zones = None
+        lm, hm = cfg['seawall.mound_length'], cfg['seawall.mound_height']
+        if lm > 0.0 and hm > 0.0:
+            lm = max(1, int(round(lm / dx))) * dx
+            hm = max(1, int(round(hm / dx))) * dx
+            parts.append((geo.block(0.0, lm, 0.0, hm, dx), sph.ROCK, None))
+            zones = np.array([[0.0, lm, 0.0, hm, cfg['seawall.mound_porosity'],
+                               cfg['seawall.mound_stone']]])
+        st = _state(parts, dx, rho0)
+        self.inlet = boundaries.CrestInlet(-wc, zc, dx, columns=3)
+        top = zc + 2.0 + 10 * dx
+        bounds = (-wc - t_wall - 0.5, L + t_wall + 1.0, -Ds - t_wall - 0.1, top + 1.0)
+        model = ISPH(st, _model_cfg(cfg), zones=zones, bounds=bounds)
+        bed = SandBed(model, cfg, 0.0, -Ds, nl, int(round((Ds + zc) / dx)) + 4)
+        outlet = (-wc - 2 * dx, L + t_wall, -Ds - t_wall, top)
+        geometry = [('seawall', np.array([[-wc, -Ds], [-wc, zc], [0.0, zc], [0.0, -Ds]])),
+                    ('ground', np.array([[0.0, -Ds], [L, -Ds], [L, 0.0]]))]
+        if zones is not None:
+            geometry.append(('mound', np.array([[0.0, 0.0], [0.0, hm], [lm, hm], [lm, 0.0]])))
+        info = {'crest_height': zc, 'crest_width': wc, 'land_length': L, 'bed_depth': Ds,
+                'dx': dx, 'u_bc_flat': bed.u_bc_flat, 'fall_velocity': bed.ws,
+                'forcing': self.forcing_kind,
+                'sand_particles': int(np.count_nonzero(st.kind == sph.SAND))}
+        super().__init__(cfg, model, bed, outlet, geometry, info)
+
+    def set_water_level(self, z):
+        """Sea-side water level [m above the landward ground]."""
+        if not (isinstance(z, (int, float)) and math.isfinite(z)) or abs(z) > 100.0:
+            raise ValueError(f'water level must be finite, within +-100 m; got {z!r}')
+        self.level = float(z)
+
+    def set_inflow(self, vx, vy, vz):
+        """Inflow velocity over the crest (landward, vx >= 0) through seawall.inflow_depth."""
+        for name, v in (('x', vx), ('y', vy), ('z', vz)):
+            if not math.isfinite(v):
+                raise ValueError(f'inflow {name} component is not finite ({v!r})')
+        if vx < 0.0 or vx > 50.0:
+            raise ValueError(f'crest inflow must run landward, 0 <= linear.x <= 50 m/s; '
+                             f'got {vx}')
+        if math.hypot(vy, vz) > 1e-6 * max(1.0, vx):
+            raise ValueError(f'crest inflow has a vertical or lateral component ({vy}, {vz})')
+        self.inflow_u = float(vx)
+
+    def drive_value(self):
+        return self.level if self.forcing_kind == 'water_level' else self.inflow_u
+
+    def current_flux(self):
+        return self.inlet.q
+
+    def discharge(self):
+        """(q [m^2/s], depth on the crest [m]) the current input asks for."""
+        if self.forcing_kind == 'water_level':
+            return honma_discharge(self.level, self.zc, self.c, self.g)
+        return self.inflow_u * self.inflow_depth, self.inflow_depth
+
+    def _apply_forcing(self):
+        q, depth = self.discharge()
+        ramp = 1.0 if self.ramp <= 0.0 else min(1.0, self.t / self.ramp)
+        self.inlet.set_flow(q * ramp, depth)
+        return self.inlet.q
+
+    def _after_step(self, dt):
+        self.inlet.apply(self.model, dt)
+
+
+def vertical_jet(cfg):
+    return VerticalJet(cfg)
+
+
+def seawall_overflow(cfg):
+    return SeawallOverflow(cfg)

@@ -1,0 +1,452 @@
+"""Sand bed and scour: which bed grains detach, how suspended sand settles and redeposits, and
+how steep slopes collapse. Plain numpy/numba on the solver's state; called after every ISPH step.
+
+The bed is a set of particles of kind SAND on a square lattice of the particle spacing dx
+(column i spans [x0 + i dx, x0 + (i+1) dx), row k spans [z0 + k dx, z0 + (k+1) dx)). In the
+ISPH step bed sand is a porous continuum particle of the unified formulation (porosity
+``sand.porosity``, Ergun resistance with the grain diameter): water seeps through it, but its
+skeleton does not move. This module changes the bed:
+
+1. **Bed surface.** A site is on the surface when it holds sand and one of its lattice
+   neighbours above, left or right is free (the tank walls and the bottom are not free).
+2. **Normal and slope.** The outward bed normal is n = -grad S / |grad S| of the sand fraction
+   S smoothed with the SPH kernel (Wendland C2, h = h_factor dx) on the lattice (walls count as
+   sand, the space above as empty); the slope is theta = atan2(|n_x|, n_z).
+3. **Velocity next to the bed.** For each surface grain i, the Shepard average of the velocity
+   of the water (and suspended-sand) particles within the kernel support that lie on the water
+   side of the bed tangent, u_i = sum_j W_ij u_j / sum_j W_ij over n . (r_j - r_i) > 0. Its
+   weight is centred 1 to 1.5 dx above the grain centre, i.e. half a spacing to one spacing
+   above the bed surface. The tangential component is u_t = u_i . t, t = (n_z, -n_x).
+4. **Detachment** (seed equation 3): the grain can move when |u_t| > u_bc(theta_eff), where
+   theta_eff = theta when u_t points down the slope (gravity helps) and -theta when it points
+   up the slope (gravity resists: mu_f cos(theta) + sin(theta)). Below u_bc nothing moves.
+   Above it, grains leave at the pick-up rate of van Rijn (1984, J. Hydraul. Eng. 110, 1494),
+       E = 0.00033 rho_sp sqrt((s - 1) g d) D*^0.3 T^1.5   [kg/m^2/s],
+       D* = d ((s - 1) g / nu^2)^(1/3),   T = (u_t^2 - u_bc^2) / u_bc^2
+   (the excess bed shear, tau ~ u^2): each surface site accumulates E dt / (rho_sp (1 - eps) dx)
+   (the fraction of its grain volume picked up) while above threshold, and its grain detaches
+   when the sum reaches 1 (a grain placed on a site starts from 0). (``sand.pickup = instant``
+   detaches every exposed grain above threshold at once.) The detached grain becomes SUSPENDED
+   (an ordinary moving particle of porosity 1) and trades places with the water particle one
+   spacing out along the normal, whose velocity it takes: it is lifted into the flow.
+5. **Suspended sand** moves with the flow and also sinks at the fall velocity w_s (Rubey 1933)
+   relative to it; it stops sinking on the bed.
+6. **Deposition.** A suspended grain whose site is free and rests on sand (or the bottom)
+   redeposits when its speed is below u_bc of the bed slope there; it is placed on the free
+   site's centre (a water particle there swaps places with it).
+7. **Unsupported grains** (nothing below) become suspended and fall.
+8. **Avalanche.** Where the bed is steeper than the angle of repose phi over a baseline of
+   w = 1 to 3 columns by more than one grain (H_i - H_j > w tan(phi) + 1, heights in grains),
+   the top grain of column i slides onto the lowest column j of that window (H_j <= H_i - 2).
+   On a lattice of spacing dx the repose limit is resolved to within one grain over three
+   columns.
+
+Sand mass is the number of SAND and SUSPENDED particles (each dx^2 of bed, (1 - eps) rho_sp
+dx^2 of grains per unit depth) plus what an outlet took out (``exported``); no step creates or
+destroys grains.
+"""
+
+import math
+
+import numba as nb
+import numpy as np
+from scipy import ndimage
+
+from . import sph
+from .kernel import gradw_factor_np
+from .kernel import w_c2
+from .kernel import w_c2_np
+from .scour import critical_velocity
+from .scour import fall_velocity
+
+
+@nb.njit(cache=True)
+def sample_velocity(idx, nrm, pos, vel, kind, start, nbr, h, out, wsum):
+    """Shepard average of the mobile neighbours' velocity on the water side of each particle
+    in ``idx`` (normal ``nrm[k]`` pointing out of the bed); ``wsum`` gets the weight sum
+    (0: no water next to the grain)."""
+    for k in range(idx.shape[0]):
+        i = idx[k]
+        nx = nrm[k, 0]
+        nz = nrm[k, 1]
+        sx = 0.0
+        sz = 0.0
+        sw = 0.0
+        for s in range(start[i], start[i + 1]):
+            j = nbr[s]
+            kj = kind[j]
+            if kj != sph.FLUID and kj != sph.SUSPENDED:
+                continue
+            dx = pos[j, 0] - pos[i, 0]
+            dz = pos[j, 1] - pos[i, 1]
+            if dx * nx + dz * nz <= 0.0:
+                continue
+            w = w_c2(math.sqrt(dx * dx + dz * dz), h)
+            sx += w * vel[j, 0]
+            sz += w * vel[j, 1]
+            sw += w
+        if sw > 0.0:
+            out[k, 0] = sx / sw
+            out[k, 1] = sz / sw
+        else:
+            out[k, 0] = 0.0
+            out[k, 1] = 0.0
+        wsum[k] = sw
+
+
+def sand_params(cfg):
+    """The scour-criterion keyword arguments of :func:`critical_velocity` from a flat config."""
+    return dict(mu_f=cfg['sand.friction'], d=cfg['sand.grain_diameter'],
+                rho_sp=cfg['sand.grain_density'], rho_l=cfg['solver.rho0'],
+                g=cfg['solver.gravity'], eps_s=cfg['sand.shielding'],
+                c_d=cfg['sand.drag_coefficient'], c_l=cfg['sand.lift_coefficient'],
+                a2=cfg['sand.area_factor'], a3=cfg['sand.volume_factor'])
+
+
+class SandBed:
+    """The erodible bed of a model: lattice bookkeeping, scour criterion, settling,
+    deposition and avalanching (see the module docstring).
+
+    ``x0``, ``z0``: lower-left corner of the lattice; ``ncol`` columns; ``nrow`` rows (the
+    initial bed plus room above it for deposits). Every SAND particle of the model must sit on
+    a site centre of this lattice.
+    """
+
+    def __init__(self, model, cfg, x0, z0, ncol, nrow):
+        self.model = model
+        self.dx = model.dx
+        self.h = model.h
+        self.x0, self.z0 = float(x0), float(z0)
+        self.ncol, self.nrow = int(ncol), int(nrow)
+        self.crit = sand_params(cfg)
+        self.erosion = bool(cfg['sand.erosion'])
+        ws = float(cfg['sand.fall_velocity'])
+        if ws <= 0.0:
+            ws = fall_velocity(cfg['sand.grain_diameter'], cfg['sand.grain_density'],
+                               cfg['solver.rho0'], max(cfg['solver.nu'], 1e-7),
+                               cfg['solver.gravity'])
+        self.ws = ws
+        self.u_bc_flat = critical_velocity(0.0, **self.crit)
+        self.tan_repose = math.tan(float(cfg['sand.repose_angle']))
+        self.instant = cfg['sand.pickup'] == 'instant'
+        d, rs, rl = cfg['sand.grain_diameter'], cfg['sand.grain_density'], cfg['solver.rho0']
+        sg = (rs / rl - 1.0) * cfg['solver.gravity']
+        dstar = d * (sg / max(cfg['solver.nu'], 1e-7) ** 2) ** (1.0 / 3.0)
+        # sites per second per unit T^1.5: E / (rho_sp (1 - eps) dx)
+        self.pick_rate = (0.00033 * math.sqrt(sg * d) * dstar ** 0.3
+                          / ((1.0 - cfg['sand.porosity']) * self.dx))
+        self.pick = np.zeros((int(ncol), int(nrow)))
+        self.exported = 0
+        self.counts = dict(detached=0, deposited=0, fallen=0, avalanched=0)
+        self._kernels()
+        occ, _ = self._grid()
+        self.h0 = self._heights(occ)
+        if not occ.any():
+            raise ValueError('sand bed: no SAND particle on the lattice')
+        self.n_initial = self.n_total()
+
+    # ------------------------------------------------------------------ lattice
+    def _kernels(self):
+        m = int(math.ceil(2.0 * self.h / self.dx))
+        self._m = m
+        off = np.arange(-m, m + 1) * self.dx
+        ox, oz = np.meshgrid(off, off, indexing='ij')
+        r = np.hypot(ox, oz)
+        g = gradw_factor_np(np.maximum(r, 1e-30), self.h)
+        g[r == 0] = 0.0
+        # grad_i S = sum_j occ_j grad_i W(r_i - r_j); correlate with offset o = r_j - r_i:
+        # grad_i W = g(r) (r_i - r_j) = -g o
+        self._gx = -g * ox
+        self._gz = -g * oz
+        self._w = w_c2_np(r, self.h)
+
+    def site_of(self, pos):
+        """Lattice indices (column, row) of positions (floor)."""
+        ix = np.floor((pos[:, 0] - self.x0) / self.dx).astype(np.int64)
+        iz = np.floor((pos[:, 1] - self.z0) / self.dx).astype(np.int64)
+        return ix, iz
+
+    def centre(self, ix, iz):
+        return np.column_stack([self.x0 + (np.asarray(ix) + 0.5) * self.dx,
+                                self.z0 + (np.asarray(iz) + 0.5) * self.dx])
+
+    def _grid(self):
+        st = self.model.state
+        sand = np.nonzero(st.kind == sph.SAND)[0]
+        ix, iz = self.site_of(st.pos[sand])
+        ok = (ix >= 0) & (ix < self.ncol) & (iz >= 0) & (iz < self.nrow)
+        if not ok.all():
+            bad = st.pos[sand[~ok][0]]
+            raise ValueError(f'sand bed: a sand particle at {bad} lies outside the lattice')
+        site = np.full((self.ncol, self.nrow), -1, np.int64)
+        site[ix, iz] = sand
+        occ = site >= 0
+        rock = np.nonzero(st.kind == sph.ROCK)[0]
+        if rock.size:
+            # rock (a rubble mound) is bed that never moves: occupied, but no site index
+            rx, rz = self.site_of(st.pos[rock])
+            ok = (rx >= 0) & (rx < self.ncol) & (rz >= 0) & (rz < self.nrow)
+            occ[rx[ok], rz[ok]] = True
+        return occ, site
+
+    @staticmethod
+    def _heights(occ):
+        """Column heights in grains: index of the highest sand site + 1 (0: empty column)."""
+        k = np.arange(1, occ.shape[1] + 1)
+        return np.max(np.where(occ, k[None, :], 0), axis=1)
+
+    def _gradient(self, occ):
+        """Kernel-smoothed gradient of the sand fraction on the lattice (walls count as sand at
+        the sides and below, the space above the grid as empty)."""
+        m = self._m
+        f = occ.astype(float)
+        f = np.pad(f, ((m, m), (0, 0)), mode='edge')
+        f = np.pad(f, ((0, 0), (m, 0)), mode='constant', constant_values=1.0)
+        f = np.pad(f, ((0, 0), (0, m)), mode='constant', constant_values=0.0)
+        v = self.dx * self.dx
+        gx = ndimage.correlate(f, self._gx, mode='constant', cval=0.0)[m:-m, m:-m] * v
+        gz = ndimage.correlate(f, self._gz, mode='constant', cval=0.0)[m:-m, m:-m] * v
+        return gx, gz
+
+    def _normal(self, gx, gz, ix, iz):
+        """Outward unit normal and slope theta at sites."""
+        ax = -gx[ix, iz]
+        az = -gz[ix, iz]
+        a = np.hypot(ax, az)
+        flat = a < 1e-12
+        a[flat] = 1.0
+        nx = np.where(flat, 0.0, ax / a)
+        nz = np.where(flat, 1.0, az / a)
+        theta = np.arctan2(np.abs(nx), nz)
+        return np.column_stack([nx, nz]), theta
+
+    def _threshold(self, nrm, theta, u):
+        """u_bc for the flow u along the bed: theta when it runs down the slope, -theta up."""
+        tx, tz = nrm[:, 1], -nrm[:, 0]
+        down = np.where(tz <= 0.0, 1.0, -1.0)               # t or -t points downhill
+        ut = u[:, 0] * tx + u[:, 1] * tz
+        th = np.where(ut * down >= 0.0, theta, -theta)
+        return np.abs(ut), critical_velocity(th, **self.crit)
+
+    # ------------------------------------------------------------------ one update
+    def update(self, dt):
+        """Apply the bed changes for a step of length ``dt``; returns the counts of this call."""
+        st = self.model.state
+        start, nbr = self.model._start, self.model._nbr
+        c = dict(detached=0, deposited=0, fallen=0, avalanched=0)
+        occ, site = self._grid()
+        self._settle(occ, dt)
+        if self.erosion:
+            c['detached'] = self._detach(occ, site, start, nbr, dt)
+        c['deposited'] = self._deposit(occ, site)
+        c['fallen'] = self._fall(occ, site)
+        c['avalanched'] = self._avalanche(occ, site)
+        for k, v in c.items():
+            self.counts[k] += v
+        if c['detached'] or c['fallen']:
+            self.model.state.eps[st.kind == sph.SUSPENDED] = 1.0
+        return c
+
+    def _settle(self, occ, dt):
+        st = self.model.state
+        sus = np.nonzero(st.kind == sph.SUSPENDED)[0]
+        if sus.size == 0:
+            return
+        z_new = st.pos[sus, 1] - self.ws * dt
+        # the grain's lower edge must not enter a sand site (or the bottom)
+        probe = np.column_stack([st.pos[sus, 0], z_new - 0.5 * self.dx])
+        ix, iz = self.site_of(probe)
+        blocked = iz < 0
+        inside = (ix >= 0) & (ix < self.ncol) & (iz >= 0) & (iz < self.nrow)
+        blocked[inside] |= occ[ix[inside], iz[inside]]
+        st.pos[sus[~blocked], 1] = z_new[~blocked]
+
+    def _surface_sites(self, occ):
+        up = np.zeros_like(occ)
+        up[:, :-1] = ~occ[:, 1:]
+        up[:, -1] = True
+        left = np.zeros_like(occ)
+        left[1:, :] = ~occ[:-1, :]
+        right = np.zeros_like(occ)
+        right[:-1, :] = ~occ[1:, :]
+        return occ & (up | left | right)
+
+    def _detach(self, occ, site, start, nbr, dt):
+        st = self.model.state
+        surf = self._surface_sites(occ) & (site >= 0)
+        ix, iz = np.nonzero(surf)
+        if ix.size == 0:
+            return 0
+        gx, gz = self._gradient(occ)
+        nrm, theta = self._normal(gx, gz, ix, iz)
+        idx = site[ix, iz]
+        u = np.zeros((idx.size, 2))
+        wsum = np.zeros(idx.size)
+        sample_velocity(idx, nrm, st.pos, st.vel, st.kind, start, nbr, self.h, u, wsum)
+        ut, ubc = self._threshold(nrm, theta, u)
+        above = (wsum > 0.0) & (ut > ubc)
+        if self.instant:
+            go = above
+        else:
+            excess = np.where(above, (ut * ut - ubc * ubc) / np.maximum(ubc * ubc, 1e-300),
+                              0.0)
+            acc = self.pick[ix, iz] + self.pick_rate * excess ** 1.5 * dt
+            self.pick[ix, iz] = acc
+            go = acc >= 1.0
+            self.pick[ix[go], iz[go]] = 0.0
+        if not go.any():
+            return 0
+        i = idx[go]
+        st.kind[i] = sph.SUSPENDED
+        st.vel[i] = u[go]
+        occ[ix[go], iz[go]] = False
+        site[ix[go], iz[go]] = -1
+        for k, n in zip(i, nrm[go]):
+            self._entrain(k, n)
+        return int(go.sum())
+
+    def _entrain(self, i, n):
+        """A detached grain trades places with the water particle one spacing out along the
+        bed normal, and takes its velocity: the grain is lifted into the flow, the water fills
+        the hole it leaves."""
+        st = self.model.state
+        target = st.pos[i] + self.dx * n
+        d2 = np.sum((st.pos - target) ** 2, axis=1)
+        d2[st.kind != sph.FLUID] = np.inf
+        j = int(np.argmin(d2))
+        if d2[j] < (0.75 * self.dx) ** 2:
+            pi = st.pos[i].copy()
+            st.pos[i] = st.pos[j]
+            st.pos[j] = pi
+            st.vel[i] = st.vel[j]
+
+    def _swap_in(self, i, target):
+        """Put particle i on ``target``; a moving particle sitting there takes i's old place."""
+        st = self.model.state
+        d2 = np.sum((st.pos - target) ** 2, axis=1)
+        d2[i] = np.inf
+        d2[(st.kind != sph.FLUID) & (st.kind != sph.SUSPENDED)] = np.inf
+        j = int(np.argmin(d2))
+        if d2[j] < (0.6 * self.dx) ** 2:
+            st.pos[j] = st.pos[i]
+        st.pos[i] = target
+
+    def _deposit(self, occ, site):
+        st = self.model.state
+        sus = np.nonzero(st.kind == sph.SUSPENDED)[0]
+        if sus.size == 0:
+            return 0
+        ix, iz = self.site_of(st.pos[sus])
+        ok = (ix >= 0) & (ix < self.ncol) & (iz >= 0) & (iz < self.nrow)
+        sus, ix, iz = sus[ok], ix[ok], iz[ok]
+        free = ~occ[ix, iz]
+        below = np.where(iz > 0, occ[ix, np.maximum(iz - 1, 0)], True)
+        cand = free & below
+        if not cand.any():
+            return 0
+        sus, ix, iz = sus[cand], ix[cand], iz[cand]
+        gx, gz = self._gradient(occ)
+        nrm, theta = self._normal(gx, gz, ix, np.maximum(iz - 1, 0))
+        speed, ubc = self._threshold(nrm, theta, st.vel[sus])
+        speed = np.hypot(st.vel[sus, 0], st.vel[sus, 1])
+        slow = speed < ubc
+        n = 0
+        for i, a, b in zip(sus[slow], ix[slow], iz[slow]):
+            if occ[a, b]:
+                continue                      # taken by another grain in this call
+            self._swap_in(i, self.centre(a, b)[0])
+            st.kind[i] = sph.SAND
+            st.vel[i] = 0.0
+            self.pick[a, b] = 0.0
+            occ[a, b] = True
+            site[a, b] = i
+            n += 1
+        return n
+
+    def _fall(self, occ, site):
+        st = self.model.state
+        hang = site >= 0
+        hang[:, 0] = False
+        hang[:, 1:] &= ~occ[:, :-1]
+        ix, iz = np.nonzero(hang)
+        if ix.size == 0:
+            return 0
+        i = site[ix, iz]
+        st.kind[i] = sph.SUSPENDED
+        st.vel[i] = 0.0
+        occ[ix, iz] = False
+        site[ix, iz] = -1
+        return int(ix.size)
+
+    def _avalanche(self, occ, site, max_sweeps=20, window=3):
+        st = self.model.state
+        moved = 0
+        for _ in range(max_sweeps):
+            H = self._heights(occ)
+            moves = []
+            targets = set()
+            for i in range(self.ncol):
+                best = None
+                for sgn in (-1, 1):
+                    for w in range(1, window + 1):
+                        j = i + sgn * w
+                        if j < 0 or j >= self.ncol:
+                            break
+                        excess = H[i] - H[j] - (w * self.tan_repose + 1.0)
+                        if excess <= 0.0:
+                            continue
+                        span = range(i + sgn, j + sgn, sgn)
+                        low = min(span, key=lambda k: (H[k], abs(k - i)))
+                        if H[low] <= H[i] - 2 and (best is None or excess > best[0]):
+                            best = (excess, low)
+                if best is not None:
+                    moves.append((i, best[1]))
+                    targets.add(best[1])
+            moves = [(i, j) for i, j in moves if i not in targets]
+            if not moves:
+                break
+            for i, j in moves:
+                ki, kj = H[i] - 1, H[j]
+                if kj >= self.nrow or ki < 0:
+                    continue
+                p = site[i, ki]
+                if p < 0:
+                    continue                  # rock does not slide
+                self._swap_in(p, self.centre(j, kj)[0])
+                st.vel[p] = 0.0
+                occ[i, ki] = False
+                site[i, ki] = -1
+                occ[j, kj] = True
+                site[j, kj] = p
+                self.pick[j, kj] = 0.0
+                H[i] -= 1
+                H[j] += 1
+                moved += 1
+        return moved
+
+    # ------------------------------------------------------------------ outputs
+    def columns(self):
+        """x of the column centres [m]."""
+        return self.x0 + (np.arange(self.ncol) + 0.5) * self.dx
+
+    def profile(self):
+        """(x, zb, zb0): column centres, current and initial bed top [m]."""
+        occ, _ = self._grid()
+        hb = self._heights(occ)
+        return (self.columns(), self.z0 + hb * self.dx, self.z0 + self.h0 * self.dx)
+
+    def scour(self):
+        """Maximum scour depth (initial minus current bed) [m] and its x; ridge height."""
+        x, zb, zb0 = self.profile()
+        depth = zb0 - zb
+        k = int(np.argmax(depth))
+        return dict(max_depth=float(depth[k]), x_at_max=float(x[k]),
+                    max_ridge=float(max(0.0, -depth.min())))
+
+    def n_total(self):
+        """Grains in the model (bed + suspended) + exported."""
+        k = self.model.state.kind
+        return int(np.count_nonzero((k == sph.SAND) | (k == sph.SUSPENDED))) + self.exported
+
+    def n_suspended(self):
+        return int(np.count_nonzero(self.model.state.kind == sph.SUSPENDED))

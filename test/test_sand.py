@@ -1,0 +1,229 @@
+"""The sand-bed model (isph_twin/core/sand.py) on prepared states, without running the flow:
+the scour criterion as the model applies it (flat bed and slopes, against the seed's
+equation 3), deposition, unsupported grains, the angle of repose, the bed profile and the sand
+balance. The velocities are imposed on the water particles, so each test knows the answer."""
+
+import math
+
+import numpy as np
+import pytest
+
+from isph_twin import params
+from isph_twin.core import geometry as geo
+from isph_twin.core import neighbours
+from isph_twin.core import sph
+from isph_twin.core.sand import SandBed
+from isph_twin.core.scour import critical_velocity
+from isph_twin.core.solver import ISPH
+from isph_twin.core.solver import State
+
+DX = 0.01
+NCOL = 40
+
+
+def _cfg(**over):
+    c = params.defaults()
+    c['solver.dx'] = DX
+    c.update(over)
+    return c
+
+
+def _build(heights, water_top=0.3, vel=(0.0, 0.0), extra=None, cfg=None):
+    """Sand columns of the given heights (in grains) on [0, NCOL dx), water above up to
+    water_top, the given uniform water velocity; ``extra`` = (positions, kind) added."""
+    cfg = cfg or _cfg()
+    heights = np.asarray(heights, int)
+    sand = np.array([[(i + 0.5) * DX, (k + 0.5) * DX]
+                     for i, hgt in enumerate(heights) for k in range(hgt)])
+    water = geo.block(0.0, len(heights) * DX, 0.0, water_top, DX)
+    ix = np.floor(water[:, 0] / DX).astype(int)
+    water = water[water[:, 1] > heights[ix] * DX]
+    pos = [water, sand]
+    kind = [np.full(len(water), sph.FLUID), np.full(len(sand), sph.SAND)]
+    if extra is not None:
+        pos.append(extra[0])
+        kind.append(np.full(len(extra[0]), extra[1]))
+    pos = np.concatenate(pos)
+    kind = np.concatenate(kind).astype(np.int8)
+    v = np.zeros_like(pos)
+    v[kind == sph.FLUID] = vel
+    st = State(pos, v, kind, np.full(len(pos), 1000.0 * DX * DX))
+    model = ISPH(st, cfg)
+    bed = SandBed(model, cfg, 0.0, 0.0, len(heights), int(round(water_top / DX)) + 2)
+    _neighbours(model)
+    return model, bed
+
+
+def _neighbours(model):
+    start, nbr, _ = neighbours.neighbour_list(model.state.pos, model.rc, work={})
+    model._start, model._nbr = start, nbr
+
+
+INSTANT = dict(**{'sand.pickup': 'instant'})
+
+
+def test_flat_bed_threshold_is_seed_u_bc():
+    """A uniform stream over a flat bed: 2 % below u_bc (0.1435 m/s) nothing detaches, 2 %
+    above it the surface grains do (away from the side walls' influence)."""
+    u_bc = critical_velocity(0.0)
+    assert u_bc == pytest.approx(0.1435, rel=5e-3)
+    model, bed = _build([10] * NCOL, vel=(0.98 * u_bc, 0.0), cfg=_cfg(**INSTANT))
+    c = bed.update(1e-3)
+    assert c['detached'] == 0
+    model, bed = _build([10] * NCOL, vel=(1.02 * u_bc, 0.0), cfg=_cfg(**INSTANT))
+    c = bed.update(1e-3)
+    # every top grain away from the end columns (whose kernel sees the wall) goes
+    assert c['detached'] >= NCOL - 6
+    st = model.state
+    sus = st.kind == sph.SUSPENDED
+    # entrained: lifted into the flow with the water's velocity
+    assert np.all(st.pos[sus, 1] > 10 * DX)
+    assert np.allclose(st.vel[sus, 0], 1.02 * u_bc)
+
+
+def _slope_heights():
+    # a 1:2 slope (26.6 deg) rising to the right between flat parts
+    return [6] * 10 + [6 + (i + 1) // 2 for i in range(20)] + [16] * 10
+
+
+@pytest.mark.parametrize('direction', [1.0, -1.0])
+def test_slope_dependence(direction):
+    """On a 26.6 deg slope the threshold for flow down the slope is
+    u_bc(0) sqrt(cos - sin) = 0.0960 m/s, for flow up the slope u_bc(0) sqrt(cos + sin) =
+    0.166 m/s (seed equation 3 with theta -> -theta, mu_f = 1). A
+    stream tangent to the slope between the two detaches slope grains only when it runs down
+    the slope."""
+    theta = math.atan(0.5)
+    down, up = critical_velocity(theta), critical_velocity(-theta)
+    c, s = math.cos(theta), math.sin(theta)
+    assert down == pytest.approx(0.1435 * math.sqrt(c - s), rel=5e-3)
+    assert up == pytest.approx(0.1435 * math.sqrt(c + s), rel=5e-3)
+    u = 0.5 * (down + up) * 1.0
+    t = np.array([math.cos(theta), math.sin(theta)])       # up the slope, +x
+    vel = -direction * u * t                               # direction 1: down the slope
+    model, bed = _build(_slope_heights(), water_top=0.35, vel=tuple(vel), cfg=_cfg(**INSTANT))
+    before = model.state.pos[model.state.kind == sph.SAND].copy()
+    c = bed.update(1e-3)
+    st = model.state
+    moved = before[~np.isin(before[:, 0] * 1e6 + before[:, 1],
+                            st.pos[st.kind == sph.SAND][:, 0] * 1e6
+                            + st.pos[st.kind == sph.SAND][:, 1])]
+    on_slope = moved[(moved[:, 0] > 12 * DX) & (moved[:, 0] < 28 * DX)]
+    if direction > 0:
+        assert on_slope.shape[0] >= 8, c
+    else:
+        assert on_slope.shape[0] == 0, c
+
+
+def test_van_rijn_pickup_time():
+    """Above threshold, a surface grain leaves after the time its site takes to pick up its own
+    grain volume at van Rijn's (1984) rate: at u = 4 u_bc, T = 15,
+    E = 0.00033 rho_s sqrt((s-1) g d) D*^0.3 T^1.5 and t = rho_s (1 - eps) dx / E (about
+    2 s for the seed's sand at dx = 1 cm). Not one grain leaves before, all interior surface
+    grains within a step after."""
+    d, rs, g, nu, eps = 0.84e-3, 1600.0, 9.81, 1.0e-6, 0.4
+    sg = (rs / 1000.0 - 1.0) * g
+    dstar = d * (sg / nu ** 2) ** (1.0 / 3.0)
+    E = 0.00033 * rs * math.sqrt(sg * d) * dstar ** 0.3 * 15.0 ** 1.5
+    t_pick = rs * (1.0 - eps) * DX / E
+    assert 1.5 < t_pick < 2.5
+    u = 4.0 * critical_velocity(0.0)
+    model, bed = _build([10] * NCOL, vel=(u, 0.0))
+    dt = 0.05
+    n_before = int(t_pick / dt) - 1
+    for _ in range(n_before):
+        assert bed.update(dt)['detached'] == 0
+    total = 0
+    for _ in range(3):
+        total += bed.update(dt)['detached']
+    assert total >= NCOL - 6
+
+
+def test_still_water_changes_nothing():
+    model, bed = _build([10] * NCOL)
+    x, zb, zb0 = bed.profile()
+    for _ in range(5):
+        c = bed.update(1e-3)
+        assert c == {'detached': 0, 'deposited': 0, 'fallen': 0, 'avalanched': 0}
+    assert np.array_equal(bed.profile()[1], zb0)
+
+
+def test_deposition_slow_grain_rests_fast_grain_not():
+    """A suspended grain resting on the bed redeposits on the free lattice site above the bed
+    when slower than u_bc; moving faster than u_bc it stays in suspension."""
+    grain = np.array([[20.5 * DX, 10.45 * DX]])
+    for speed, expect in ((0.05, 1), (0.3, 0)):
+        model, bed = _build([10] * NCOL, extra=(grain, sph.SUSPENDED))
+        st = model.state
+        st.vel[st.kind == sph.SUSPENDED] = (speed, 0.0)
+        c = bed.update(1e-3)
+        assert c['deposited'] == expect
+        if expect:
+            x, zb, zb0 = bed.profile()
+            assert zb[20] == pytest.approx(zb0[20] + DX)
+            k = np.nonzero(np.isclose(st.pos[:, 0], 20.5 * DX)
+                           & (st.kind == sph.SAND))[0]
+            assert np.isclose(st.pos[k, 1], 10.5 * DX).any()
+
+
+def test_suspended_grain_settles_at_fall_velocity():
+    grain = np.array([[20.5 * DX, 20.5 * DX]])
+    model, bed = _build([10] * NCOL, extra=(grain, sph.SUSPENDED))
+    st = model.state
+    i = np.nonzero(st.kind == sph.SUSPENDED)[0][0]
+    z0 = st.pos[i, 1]
+    st.vel[i] = (0.3, 0.0)                    # too fast to deposit
+    bed.update(0.01)
+    assert z0 - st.pos[i, 1] == pytest.approx(bed.ws * 0.01, rel=1e-9)
+    assert bed.ws == pytest.approx(0.0507, rel=1e-2)
+
+
+def test_unsupported_grain_falls():
+    model, bed = _build([10] * NCOL)
+    st = model.state
+    # knock out the grain under the top of column 20: the top grain hangs
+    k = np.nonzero((st.kind == sph.SAND) & np.isclose(st.pos[:, 0], 20.5 * DX)
+                   & np.isclose(st.pos[:, 1], 8.5 * DX))[0]
+    st.kind[k] = sph.FLUID
+    c = bed.update(1e-3)
+    assert c['fallen'] == 1
+
+
+def test_avalanche_restores_repose_and_conserves_sand():
+    """A vertical step of 12 grains in still water collapses until no slope over 1 to 3
+    columns exceeds tan(phi) by a grain; the number of grains is unchanged."""
+    heights = [4] * 20 + [16] * 20
+    model, bed = _build(heights, water_top=0.3)
+    n0 = bed.n_total()
+    for _ in range(10):
+        bed.update(1e-3)
+        _neighbours(model)
+    assert bed.n_total() == n0
+    x, zb, zb0 = bed.profile()
+    H = np.round(zb / DX).astype(int)
+    tan_phi = math.tan(params.PARAMS['sand.repose_angle'].default)
+    for w in (1, 2, 3):
+        assert np.all(np.abs(H[w:] - H[:-w]) <= w * tan_phi + 1.0 + 1e-9), (w, H)
+    assert bed.counts['avalanched'] > 0
+
+
+def test_profile_and_scour_depth():
+    heights = [10] * NCOL
+    heights[15] = 7
+    model, bed = _build([10] * NCOL)
+    st = model.state
+    gone = (st.kind == sph.SAND) & np.isclose(st.pos[:, 0], 15.5 * DX) & (st.pos[:, 1] > 7 * DX)
+    st.kind[gone] = sph.SUSPENDED
+    st.pos[gone, 1] += 0.1
+    sc = bed.scour()
+    assert sc['max_depth'] == pytest.approx(3 * DX)
+    assert sc['x_at_max'] == pytest.approx(15.5 * DX)
+    assert bed.n_total() == bed.n_initial
+
+
+def test_sand_off_lattice_is_an_error():
+    model, bed = _build([10] * NCOL)
+    st = model.state
+    st.pos[np.nonzero(st.kind == sph.SAND)[0][0]] = (-1.0, 0.0)
+    with pytest.raises(ValueError, match='outside the lattice'):
+        bed.update(1e-3)
