@@ -9,8 +9,10 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
-    # measured dam-break fronts (provenance in isph_twin/data/README.md)
-    package_data={package_name: ['data/*.txt', 'data/README.md']},
+    # measured dam-break fronts (provenance in isph_twin/data/README.md) and the raw storm
+    # records of the bags (isph_twin/data/storms/README.md)
+    package_data={package_name: ['data/*.txt', 'data/README.md', 'data/storms/*.*',
+                                 'data/storms/*/*.*']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),

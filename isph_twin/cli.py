@@ -260,6 +260,80 @@ def cmd_config(args):
     return EXIT_OK
 
 
+def cmd_mcap2rrd(args):
+    if args.fps < 0:
+        raise UserError('--fps must be >= 0')
+    if args.dx is not None and not args.dx > 0:
+        raise UserError('--dx must be > 0')
+    from .mcap2rrd import BagError
+    from .mcap2rrd import convert
+    try:
+        doc = convert(args.bag, args.out, fps=args.fps, color_by=args.color_by, dx=args.dx)
+    except BagError as e:
+        raise UserError(str(e)) from None
+    except OSError as e:
+        raise UserError(f'cannot convert {args.bag}: {e}') from None
+    msgs = ', '.join(f'{k} {v}' for k, v in doc['messages'].items())
+    print(f'{doc["out"]}: {doc["frames"]} particle frames (dx {doc["dx"]:.4g} m) from {msgs}')
+    if doc['errors']:
+        print(f'{PROG}: {doc["errors"]} frames could not be written: {doc["last_error"]}',
+              file=sys.stderr)
+        return EXIT_DIVERGED
+    return EXIT_OK
+
+
+def _default_bags_dir():
+    """``bags/`` of the source tree when run from a checkout, else ``bags`` here."""
+    src = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    if os.path.isfile(os.path.join(src, 'package.xml')) and os.path.isfile(
+            os.path.join(src, 'setup.py')):
+        return os.path.join(src, 'bags')
+    return 'bags'
+
+
+def cmd_make_bag(args):
+    from . import bags
+    from .record import RecordError
+    names = list(bags.BAG_NAMES) if 'all' in args.names else args.names
+    for n in names:
+        if n not in bags.BUILDERS:
+            raise UserError(f'unknown bag {n!r}; known: {", ".join(bags.BAG_NAMES)}, all')
+    out = args.out if args.out is not None else _default_bags_dir()
+    code = EXIT_OK
+    for n in names:
+        try:
+            if args.check:
+                diffs = bags.check(n, out)
+                for d in diffs:
+                    print(f'{PROG}: {d}', file=sys.stderr)
+                print(f'{os.path.join(out, n)}: ' + ('differs from a rebuild' if diffs
+                                                     else 'identical to a rebuild'))
+                code = EXIT_DIVERGED if diffs else code
+            else:
+                print(bags.build(n, out))
+        except (RecordError, OSError) as e:
+            raise UserError(f'make-bag {n}: {e}') from None
+    return code
+
+
+def cmd_replay(args):
+    from .bagio import BagError
+    from .replay import ReplayError
+    from .replay import replay
+
+    def log(msg):
+        print(f'{PROG}: {msg}', file=sys.stderr, flush=True)
+
+    try:
+        _, stopped = replay(args.bag, rate=args.rate, start=args.start, duration=args.duration,
+                            loop=args.loop, clock=args.clock, topics=args.topics,
+                            remap=args.remap, wait_subscribers=args.wait_subscribers,
+                            delay=args.delay, log=log)
+    except (BagError, ReplayError) as e:
+        raise UserError(str(e)) from None
+    return EXIT_INTERRUPTED if stopped else EXIT_OK
+
+
 # ---------------------------------------------------------------------------------- parser
 def build_parser():
     parser = _Parser(prog=PROG, description='Stabilised ISPH digital twin: offline runs, '
@@ -309,6 +383,61 @@ def build_parser():
     p.add_argument('case', metavar='CASE', help='one of: ' + ', '.join(CASE_NAMES))
     p.add_argument('-o', '--output', metavar='FILE', help='file to write (default: stdout)')
     p.set_defaults(func=cmd_config)
+
+    p = sub.add_parser('mcap2rrd', help='turn a recorded run (MCAP) into a Rerun recording',
+                       description='Convert an MCAP recorded by the twin (particles, '
+                       'bed_profile, scour_depth, water_level, inflow, diagnostics) into an '
+                       '.rrd with the entity layout and blueprint of the live view; open it with '
+                       '`rerun OUT.rrd`.')
+    p.add_argument('bag', metavar='BAG', help='MCAP file (ROS 2, cdr)')
+    p.add_argument('out', metavar='OUT.rrd', help='Rerun recording to write')
+    p.add_argument('--fps', type=float, default=0.0, metavar='F',
+                   help='particle frames per simulated second (default 0: every cloud)')
+    p.add_argument('--color-by', choices=('kind', 'speed', 'pressure'), default='kind',
+                   help='particle colours (default kind)')
+    p.add_argument('--dx', type=float, metavar='M',
+                   help='particle spacing for the point radius (default: estimated)')
+    p.set_defaults(func=cmd_mcap2rrd)
+
+    p = sub.add_parser('make-bag', help='build the storm bags in bags/ from the raw records',
+                       description='Build rosbag2 MCAP bags (folder with NAME_0.mcap, '
+                       'metadata.yaml, README.md) from the raw storm records shipped in '
+                       'isph_twin/data/storms; the output is byte-identical on every rebuild. '
+                       'Exit code 1 if --check finds a difference.')
+    p.add_argument('names', nargs='+', metavar='NAME',
+                   help='bag(s) to build (kamaishi_2011, kamaishi_2011_lab, '
+                   'charleston_hugo_1989, seaside_b1, akashi_saito_jet), or all')
+    p.add_argument('--out', metavar='DIR',
+                   help='folder that receives NAME/ (default: bags/ of the source tree)')
+    p.add_argument('--check', action='store_true',
+                   help='rebuild in a temporary folder and compare with DIR/NAME byte by byte')
+    p.set_defaults(func=cmd_make_bag)
+
+    p = sub.add_parser('replay', help='publish a bag over ROS 2 with its recorded timing',
+                       description='Publish the messages of BAG (a bag folder or an .mcap '
+                       'file, from this project or ros2 bag record -s mcap) at their recorded '
+                       'spacing divided by the rate, optionally with /clock for nodes using '
+                       'use_sim_time. Exit code 0 when done, 130 when interrupted, 2 on bad '
+                       'input.')
+    p.add_argument('bag', metavar='BAG', help='bag folder, its metadata.yaml, or an .mcap file')
+    p.add_argument('--rate', type=float, default=1.0, metavar='R',
+                   help='playback speed factor (default 1)')
+    p.add_argument('--start', type=float, default=0.0, metavar='S',
+                   help='start S seconds of bag time after the first message (default 0)')
+    p.add_argument('--duration', type=float, metavar='D',
+                   help='play D seconds of bag time (default: to the end)')
+    p.add_argument('--loop', action='store_true', help='start again at the end, until Ctrl-C')
+    p.add_argument('--clock', type=float, nargs='?', const=40.0, metavar='HZ',
+                   help='publish /clock with the bag time, at HZ (default 40) and before '
+                   'every message')
+    p.add_argument('--topics', nargs='+', metavar='T', help='replay only these topics')
+    p.add_argument('--remap', action='extend', nargs='+', metavar='FROM:=TO',
+                   help='publish topic FROM as TO (repeatable)')
+    p.add_argument('--wait-subscribers', type=float, nargs='?', const=10.0, metavar='S',
+                   help='first wait (at most S s, default 10) for a subscriber on every topic')
+    p.add_argument('--delay', type=float, default=0.0, metavar='S',
+                   help='wait S seconds before each pass (default 0)')
+    p.set_defaults(func=cmd_replay)
     return parser
 
 

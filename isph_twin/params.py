@@ -68,7 +68,8 @@ def _p(name, unit, default, description, lo=None, hi=None, choices=None):
 PARAMS = {p.name: p for p in [
     # --- run / case selection
     _p('case', '-', 'dam_break', 'Named case to build (geometry and forcing).',
-       choices=('dam_break', 'hydrostatic', 'poiseuille', 'seepage')),
+       choices=('dam_break', 'hydrostatic', 'poiseuille', 'seepage', 'vertical_jet',
+                'seawall_overflow')),
     _p('duration', 's', 1.0, 'Simulated time to run.', 0.0, 1.0e6),
     _p('output_interval', 's', 0.05, 'Simulated time between recorded outputs.', 1.0e-4, 1.0e4),
     # --- discretisation
@@ -144,6 +145,170 @@ PARAMS = {p.name: p for p in [
     _p('seepage.grain_d', 'm', 0.005, 'Grain diameter of the porous layer.', 1.0e-5, 1.0),
     _p('seepage.head_gradient', '-', 0.05,
        'Imposed hydraulic gradient i (body force i g along x).', 0.0, 10.0),
+    # --- scour cases: idling when nothing flows
+    _p('idle_speed', 'm/s', 0.01,
+       'Scour cases: when the driving inflow is zero and no particle moves faster than this, '
+       'the state cannot change any more (no scour, settled water); the model then skips steps '
+       'and lets time jump ahead (0 never idles).', 0.0, 10.0),
+    _p('idle_interval', 's', 0.1, 'Simulated time one idle step skips.', 1.0e-4, 100.0),
+    # --- sand bed and scour criterion (seed equation 3; NOTES-science)
+    _p('sand.grain_diameter', 'm', 0.84e-3, 'Grain diameter d (seed: 0.084 cm).', 1.0e-5, 0.1),
+    _p('sand.grain_density', 'kg/m^3', 1600.0,
+       'Grain density rho_sp (seed: 1.6 g/cm^3; quartz is 2650).', 1001.0, 10000.0),
+    _p('sand.porosity', '-', 0.4,
+       'Bed porosity eps of the sand (unified porous formulation: C_r, Ergun resistance).',
+       0.2, 0.9),
+    _p('sand.friction', '-', 1.0, 'Friction coefficient mu_f of a grain on the bed.', 0.0, 5.0),
+    _p('sand.shielding', '-', 0.4,
+       'Shielding coefficient eps_s: exposed fraction of the frontal area of a grain.',
+       0.01, 1.0),
+    _p('sand.drag_coefficient', '-', 0.4, 'Drag coefficient C_D of a bed grain.', 0.0, 10.0),
+    _p('sand.lift_coefficient', '-', 0.4, 'Lift coefficient C_L of a bed grain.', 0.0, 10.0),
+    _p('sand.area_factor', '-', math.pi / 4.0,
+       'A2: frontal area = A2 d^2 (sphere: pi/4).', 1.0e-3, 10.0),
+    _p('sand.volume_factor', '-', math.pi / 6.0,
+       'A3: grain volume = A3 d^3 (sphere: pi/6).', 1.0e-3, 10.0),
+    _p('sand.fall_velocity', 'm/s', 0.0,
+       'Settling velocity of suspended sand; 0 computes it from d, rho_sp and nu by Rubey '
+       '(1933).', 0.0, 10.0),
+    _p('sand.repose_angle', 'rad', 0.611,
+       'Angle of repose of the submerged sand (0.611 rad = 35 deg); steeper bed slopes '
+       'collapse (avalanche).', 0.1, 1.5),
+    _p('sand.pickup', '-', 'van_rijn',
+       'How fast grains leave a bed whose tangential velocity exceeds u_bc: van_rijn (pick-up '
+       'rate of van Rijn 1984 with the excess T = (u_t^2 - u_bc^2)/u_bc^2) or instant (every '
+       'exposed grain at once, one layer per step).', choices=('van_rijn', 'instant')),
+    _p('sand.water_gap', '-', 0.8,
+       'Closest approach of a water particle to a bed grain, over dx (the skeleton is '
+       'impenetrable to particles; water still seeps through the bed as Darcy flow).',
+       0.0, 1.0),
+    _p('sand.erosion', '-', True,
+       'Let surface grains detach when the tangential velocity exceeds u_bc; off keeps the '
+       'bed fixed (it still seeps).'),
+    # --- case: vertical plane jet on a sand bed (Akashi & Saito 1980; seed section 3.2)
+    _p('vertical_jet.nozzle_width', 'm', 0.1, 'Jet (nozzle) width B.', 1.0e-3, 10.0),
+    _p('vertical_jet.velocity', 'm/s', 0.74, 'Jet exit velocity u0 (when no input drives it).',
+       0.0, 20.0),
+    _p('vertical_jet.height_ratio', '-', 5.0, 'Nozzle-to-bed distance over jet width, h/B.',
+       0.5, 50.0),
+    _p('vertical_jet.tank_width', 'm', 2.0, 'Inner width of the tank.', 0.01, 100.0),
+    _p('vertical_jet.bed_depth', 'm', 0.3, 'Depth of the sand bed.', 0.01, 100.0),
+    _p('vertical_jet.water_depth', 'm', 0.8,
+       'Water depth above the bed = height of the overflow weirs at the tank walls.',
+       0.01, 100.0),
+    _p('vertical_jet.ramp_time', 's', 0.5,
+       'The inflow ramps linearly from 0 to its value over this time (no impulsive start).',
+       0.0, 100.0),
+    # --- case: overflow of a seawall onto a sand ground (the application)
+    _p('seawall.forcing', '-', 'water_level',
+       'What drives the overflow: the sea-side water level (Honma weir formula) or an inflow '
+       'velocity at the crest.', choices=('water_level', 'inflow')),
+    _p('seawall.crest_height', 'm', 0.2, 'Crest height z_c above the landward ground.',
+       0.01, 100.0),
+    _p('seawall.crest_width', 'm', 0.1, 'Crest width of the seawall.', 0.01, 100.0),
+    _p('seawall.land_length', 'm', 1.2, 'Length of the landward sand ground modelled.',
+       0.05, 1000.0),
+    _p('seawall.bed_depth', 'm', 0.12, 'Depth of the landward sand layer.', 0.01, 100.0),
+    _p('seawall.water_level', 'm', 0.26,
+       'Sea-side water level above the landward ground when no input drives the model.',
+       -100.0, 100.0),
+    _p('seawall.weir_coefficient', '-', 0.35,
+       'Honma complete-overflow coefficient c of q = c h1 sqrt(2 g h1).', 0.1, 1.0),
+    _p('seawall.inflow_depth', 'm', 0.03,
+       'Depth of the crest inlet when the model is driven by an inflow velocity.',
+       0.001, 100.0),
+    _p('seawall.ramp_time', 's', 0.2,
+       'The overflow discharge ramps linearly from 0 over this time after the start.',
+       0.0, 1000.0),
+    _p('seawall.mound_length', 'm', 0.0,
+       'Length of a porous rubble mound on the landward toe (0: none).', 0.0, 100.0),
+    _p('seawall.mound_height', 'm', 0.04, 'Height of the rubble mound above the ground.',
+       0.0, 100.0),
+    _p('seawall.mound_porosity', '-', 0.45, 'Porosity of the rubble mound.', 0.2, 0.9),
+    _p('seawall.mound_stone', 'm', 0.01, 'Stone diameter of the rubble mound.', 1.0e-4, 10.0),
+    # --- ROS 2 node (isph_twin.node): pacing, outputs, input handling
+    _p('node.pacing', '-', 'realtime',
+       'How far the solver may run ahead: realtime (simulated time follows the input time '
+       'axis and, after the newest sample, the clock, with the forcing held), input (no further '
+       'than the newest input stamp), free (as fast as it can, forcing held).',
+       choices=('realtime', 'input', 'free')),
+    _p('node.lag_warn', 's', 1.0,
+       'Diagnostics turn WARN when the model lags the input clock (realtime pacing) or the '
+       'newest input (other pacings) by more than this.', 0.0, 1.0e6),
+    _p('node.input_timeout', 's', 5.0,
+       'Diagnostics turn WARN when the driving input is older than this (its last value is '
+       'held); 0 never warns.', 0.0, 1.0e6),
+    _p('node.scour_rate', 'Hz', 20.0,
+       'Most scour_depth (and scour_depth_stamped) messages per wall-clock second.',
+       0.01, 1000.0),
+    _p('node.bed_profile_rate', 'Hz', 5.0,
+       'Most bed_profile clouds per wall-clock second; 0 switches the topic off.', 0.0, 100.0),
+    _p('node.particles_rate', 'Hz', 2.0,
+       'Most particles clouds per wall-clock second; 0 switches the topic off.', 0.0, 100.0),
+    _p('node.particles_decimation', '-', 1,
+       'Publish every N-th particle in the particles cloud.', 1, 1000000),
+    _p('node.max_cloud_rate', 'MB/s', 20.0,
+       'Safety limit: a rate or decimation change that would make the particles cloud exceed '
+       'this bandwidth is refused.', 0.1, 10000.0),
+    _p('node.diagnostics_rate', 'Hz', 1.0, 'Diagnostics messages per wall-clock second.',
+       0.1, 100.0),
+    _p('node.frame_id', '-', 'isph_twin',
+       'Frame of every output (x along the model, y = 0, z up from the model datum); inputs '
+       'must carry it or an empty frame_id.'),
+    _p('node.input_queue', 'messages', 10,
+       'History depth of the water_level and inflow subscriptions (best effort).', 1, 10000),
+    _p('node.forcing_backlog', 'samples', 10000,
+       'Most input samples kept for interpolation while the model lags; beyond it the oldest '
+       'are dropped (only the newest forcing matters).', 2, 1000000),
+    _p('node.max_future_stamp', 's', 10.0,
+       'Inputs stamped more than this ahead of the node clock are rejected (a stamp far in the '
+       'future would block every later sample as going backwards); 0 accepts any.',
+       0.0, 1.0e9),
+    _p('node.warn_throttle', 's', 5.0,
+       'Least wall-clock time between two warnings of one kind (rejected input, lag).',
+       0.0, 3600.0),
+    # --- Rerun views (isph_twin.rerun_view)
+    _p('rerun.file', '-', '',
+       'Write a Rerun recording (.rrd) of the run to this path; empty: none.'),
+    _p('rerun.connect', '-', '',
+       'Stream to a running Rerun viewer at this URL (e.g. rerun+http://127.0.0.1:9876/proxy); '
+       'empty: none. Only loopback hosts unless rerun.allow_remote.'),
+    _p('rerun.allow_remote', '-', False,
+       'Allow rerun.connect to name a host that is not 127.0.0.1, ::1 or localhost.'),
+    _p('rerun.fps', '1/s', 10.0,
+       'Particle frames logged per second of simulated time (0: every frame offered).',
+       0.0, 1.0e4),
+    _p('rerun.scalar_fps', '1/s', 0.0,
+       'Scalar samples (scour depth, forcing, solver figures) logged per second of simulated '
+       'time outside particle frames (0: every sample offered).', 0.0, 1.0e6),
+    _p('rerun.color_by', '-', 'kind', 'Particle colours: by kind, or a colour map of speed or '
+       'pressure (walls and rock keep their kind colour).',
+       choices=('kind', 'speed', 'pressure')),
+    _p('rerun.speed_max', 'm/s', 0.0,
+       "Top of the speed colour map; 0 takes each frame's maximum.", 0.0, 1.0e3),
+    _p('rerun.pressure_max', 'Pa', 0.0,
+       "Top of the pressure colour map; 0 takes each frame's maximum.", 0.0, 1.0e9),
+    _p('rerun.queue_size', 'frames', 4,
+       'Frames waiting for the logging thread at most; a frame that finds the queue full is '
+       'dropped and counted, so logging never stalls the solver.', 1, 1000),
+    # --- MCAP recording (isph_twin.record; rosbag2 Jazzy bag folder)
+    _p('record.dir', '-', '',
+       'Record the inputs and outputs (diagnostics included) into a rosbag2 MCAP bag in this '
+       'folder; empty: no recording. Nothing is written outside it.'),
+    _p('record.compression', '-', 'zstd', 'Chunk compression of the MCAP files.',
+       choices=('zstd', 'lz4', 'none')),
+    _p('record.chunk_size', 'bytes', 1048576,
+       'A chunk is compressed and written to the file when it grows past this size.',
+       1024, 1073741824),
+    _p('record.chunk_interval', 's', 10.0,
+       'A chunk is also written when it has been open this long (message time), so a crash '
+       'loses at most this much; 0: by size only.', 0.0, 1.0e6),
+    _p('record.split_size_mb', 'MB', 0.0,
+       'Start a new .mcap file of the bag when the current one reaches this size; 0: never.',
+       0.0, 1.0e6),
+    _p('record.split_duration', 's', 0.0,
+       'Start a new .mcap file when the current one spans this much message time; 0: never.',
+       0.0, 1.0e9),
 ]}
 
 
