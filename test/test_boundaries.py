@@ -34,7 +34,9 @@ def test_inlet_feeds_its_flux():
     expected = abs(inlet.w) * t * (inlet.x1 - inlet.x0) / inlet.dx ** 2
     assert abs(inlet.injected - expected) <= inlet.xs.size
     assert model.state.n == n0 + inlet.injected
-    buf = (model.state.kind == sph.FLUID) & inlet.in_buffer(model.state.pos)
+    buf = model.state.kind == sph.INLET
+    assert np.array_equal(buf, inlet.in_buffer(model.state.pos))
+    assert buf.sum() >= 2 * inlet.xs.size
     np.testing.assert_allclose(model.state.vel[buf], [[0.0, inlet.w]] * int(buf.sum()))
     # the jet below the nozzle keeps moving down at about the feed speed (plus free fall)
     below = (model.state.kind == sph.FLUID) & (model.state.pos[:, 1] < 0.29)
@@ -46,7 +48,7 @@ def test_outlet_removes_particles_and_model_keeps_running():
     """remove_outside takes out the particles beyond a box; the model runs on with the smaller
     state (the PPE hierarchy is rebuilt for the new size)."""
     model, inlet = _jet()
-    for _ in range(20):
+    while model.state.t < 0.08:          # the first water leaves the feed and falls below 0.28
         info = model.step()
         inlet.apply(model, info.dt)
     n = model.state.n

@@ -202,6 +202,9 @@ class VerticalJet(ScourCase):
         bounds = (x_l - t_wall - 0.5, x_r + t_wall + 0.5, -Ds - t_wall - 0.1,
                   z_cap + T + Hw + 1.0)
         model = ISPH(st, _model_cfg(cfg), bounds=bounds)
+        # the supply pipe is closed: the gap its feed rows leave under the cap is not a free
+        # surface (which would make the pipe a 0-pressure pocket and slow the jet)
+        model.no_surface.append((-B / 2, B / 2, h, z_cap))
         bed = SandBed(model, cfg, x_l, -Ds, nw, int(round((Ds + Hw) / dx)))
         outlet = (x_l - t_wall, x_r + t_wall, -Ds - t_wall, bounds[3] - 0.5)
         geometry = [
@@ -216,8 +219,18 @@ class VerticalJet(ScourCase):
                 'u_bc_flat': bed.u_bc_flat, 'fall_velocity': bed.ws,
                 'sand_particles': int(np.count_nonzero(st.kind == sph.SAND))}
         super().__init__(cfg, model, bed, outlet, geometry, info)
+        self._wall_band = (x_l + 2 * dx, x_l + 12 * dx)
         self.speed = float(cfg['vertical_jet.velocity'])
         self.ramp = float(cfg['vertical_jet.ramp_time'])
+
+    def pool_level(self):
+        """Water level of the pool [m]: top water particle near the left wall + dx/2."""
+        st = self.model.state
+        x0, x1 = self._wall_band
+        m = (st.kind == sph.FLUID) & (st.pos[:, 0] > x0) & (st.pos[:, 0] < x1)
+        if not m.any():
+            return 0.0
+        return float(st.pos[m, 1].max()) + 0.5 * self.model.dx
 
     def set_speed(self, u):
         """Jet exit speed [m/s] (>= 0) from now on."""

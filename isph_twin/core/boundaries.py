@@ -58,13 +58,11 @@ class Inlet:
             (pos[:, 1] < hi)
 
     def apply(self, model, dt):
-        """After a step: impose the inlet velocity in the buffer, advance the newest row and add
-        rows at the upstream edge as they are due. Returns the number of particles added."""
+        """After a step: move the feed rows (kind INLET, which the solver does not advect) by
+        w dt, release those that crossed the edge as water, advance the newest row and add rows
+        at the upstream edge as they are due. Returns the number of particles added."""
         st = model.state
-        mob = (st.kind == sph.FLUID)
-        buf = mob & self.in_buffer(st.pos)
-        st.vel[buf, 0] = 0.0
-        st.vel[buf, 1] = self.w
+        _kinematic(st, self.in_buffer, 0.0, self.w, dt)
         if self._row_z is None:
             self._row_z = self.z_far + 0.5 * self.sign * self.dx
         self._row_z += self.w * dt
@@ -72,7 +70,7 @@ class Inlet:
         while self.sign * (self._row_z - self.z_far) >= 1.5 * self.dx - 1e-12:
             self._row_z -= self.sign * self.dx
             pos = np.column_stack([self.xs, np.full(self.xs.size, self._row_z)])
-            model.add_particles(pos, (0.0, self.w))
+            model.add_particles(pos, (0.0, self.w), kind=sph.INLET)
             added += self.xs.size
         self.injected += added
         return added
@@ -143,9 +141,7 @@ class CrestInlet:
         if self.rows == 0:
             return 0
         st = model.state
-        buf = (st.kind == sph.FLUID) & self.in_buffer(st.pos)
-        st.vel[buf, 0] = self.u
-        st.vel[buf, 1] = 0.0
+        _kinematic(st, self.in_buffer, self.u, 0.0, dt)
         self._col_x += self.u * dt
         added = 0
         zs = self.z0 + (np.arange(self.rows) + 0.5) * self.dx
@@ -156,16 +152,32 @@ class CrestInlet:
             near = _occupied(st.pos, st.kind, pos, 0.5 * self.dx)
             pos = pos[~near]
             if pos.shape[0]:
-                model.add_particles(pos, (self.u, 0.0))
+                model.add_particles(pos, (self.u, 0.0), kind=sph.INLET)
                 st = model.state
                 added += pos.shape[0]
         self.injected += added
         return added
 
 
+def _kinematic(st, in_buffer, u, w, dt):
+    """Feed rows move rigidly at (u, w): INLET particles are displaced by (u, w) dt (the
+    solver does not advect them, so their spacing stays exact); water that sits in the buffer
+    joins the feed; feed particles that left the buffer are released as water with the feed
+    velocity."""
+    feed = st.kind == sph.INLET
+    st.pos[feed, 0] += u * dt
+    st.pos[feed, 1] += w * dt
+    inside = in_buffer(st.pos)
+    st.kind[(st.kind == sph.FLUID) & inside] = sph.INLET
+    st.kind[(st.kind == sph.INLET) & ~inside] = sph.FLUID
+    now = (st.kind == sph.INLET) | (feed & ~inside)
+    st.vel[now, 0] = u
+    st.vel[now, 1] = w
+
+
 def _occupied(pos, kind, targets, r):
     """Which target points have a mobile particle within r."""
-    mob = (kind == sph.FLUID) | (kind == sph.SUSPENDED)
+    mob = (kind == sph.FLUID) | (kind == sph.SUSPENDED) | (kind == sph.INLET)
     p = pos[mob]
     out = np.zeros(targets.shape[0], bool)
     for k, t in enumerate(targets):

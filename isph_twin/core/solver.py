@@ -154,6 +154,10 @@ class ISPH:
         self.sand_eps = float(cfg.get('sand.porosity', 1.0))
         self.sand_d = float(cfg.get('sand.grain_diameter', 1.0))
         self.bed_gap = float(cfg.get('sand.water_gap', 0.8))
+        # boxes (x0, x1, z0, z1) that hold no free surface (a closed supply pipe, whose feed
+        # rows leave a gap of up to a spacing under its cap): their water and feed particles
+        # always get an unknown pressure
+        self.no_surface = []
         self.bed_guarded = 0
         self.px = float(period_x)
         self.x0 = float(x0)
@@ -279,15 +283,22 @@ class ISPH:
                       self.gamma_p, self.gx, self.gz, dt, self.vhat, self.kcoef)
         n_surf = sph.classify(st.kind, self.numden, self.nfluid, self.n0, self.beta,
                               self.status)
+        for x0, x1, z0, z1 in self.no_surface:
+            inside = ((self.status == sph.DIRICHLET) & (st.pos[:, 0] > x0)
+                      & (st.pos[:, 0] < x1) & (st.pos[:, 1] > z0) & (st.pos[:, 1] < z1))
+            if inside.any():
+                self.status[inside] = sph.ACTIVE
+                n_surf -= int(np.count_nonzero(inside))
         n = st.n
         indptr = start + np.arange(n + 1, dtype=np.int32)
         nnz = int(indptr[-1])
         indices = np.empty(nnz, np.int32)
         data = np.empty(nnz)
+        pdir = self._surface_pressure()
         sph.assemble_ppe(st.pos, st.kind, st.mass, start, nbr, self.status, self.vhat,
                          self.kcoef, self.numden, st.eps, self.nrm, self.h, self.px, self.rho0,
                          self.n0, self.eta2, self.alpha, dt, self.dref, indptr, indices, data,
-                         self.rhs, self.div, self._surface_pressure())
+                         self.rhs, self.div, pdir)
         A = sp.csr_matrix((data, indices, indptr), shape=(n, n))
         A.eliminate_zeros()
         b = self.rhs

@@ -48,6 +48,7 @@ WALL = 1
 SAND = 2        # bed sand (fixed until it detaches; scour model)
 SUSPENDED = 3   # detached sand carried by the flow
 ROCK = 4        # fixed porous material that never erodes (rubble mound)
+INLET = 5       # feed rows of an inlet: water moved kinematically by the inlet, not advected
 
 # fewest fluid neighbours of a fluid particle with a PPE equation of its own
 MIN_FLUID_NEIGHBOURS = 4
