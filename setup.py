@@ -41,6 +41,8 @@ setup(
     entry_points={
         'console_scripts': [
             'isph-twin = isph_twin.cli:main',
+            # the ROS 2 node; setup.cfg puts scripts in lib/isph_twin, where `ros2 run` looks
+            'twin_node = isph_twin.node:main',
         ],
     },
 )

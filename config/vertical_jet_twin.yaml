@@ -18,4 +18,4 @@ isph_twin:
       height_ratio: 5.0
       tank_width: 1.2
       bed_depth: 0.15
-      water_depth: 0.8
+      water_depth: 0.9

@@ -147,21 +147,34 @@ def cmd_run(args):
             cfg['duration'] = params.PARAMS['duration'].validate(args.duration)
         except ValueError as e:
             raise UserError(f'--duration: {e}') from None
+    forcing = _run_forcing(args, cfg)
     out_dir = args.out if args.out is not None else os.path.join('out', case)
     try:
         os.makedirs(out_dir, exist_ok=True)
     except OSError as e:
         raise UserError(f'cannot create output folder {out_dir}: {e.strerror}') from None
-    print(f'{PROG}: case {case}, config {path or "(defaults)"}, duration {cfg["duration"]} s, '
+    sinks = _run_sinks(args, cfg, forcing)
+    print(f'{PROG}: case {case}, config {path or "(defaults)"}, duration {cfg["duration"]:g} s, '
           f'output {out_dir}', file=sys.stderr)
 
+    from .run_outputs import StopOnSignal
     from .runner import ConfigError
     from .runner import run_case
     try:
-        summary = run_case(cfg, out_dir=out_dir, progress=not args.no_progress)
+        with StopOnSignal(echo=lambda msg: print(f'{PROG}: {msg}', file=sys.stderr,
+                                                 flush=True)) as stop:
+            summary = run_case(cfg, out_dir=out_dir, progress=not args.no_progress,
+                               forcing=forcing, sinks=sinks, stop=stop)
     except ConfigError as e:
         raise UserError(str(e)) from None
+    finally:
+        for s in sinks:
+            s.close()
     _print_summary(summary, out_dir)
+    for name, rep in summary.get('outputs', {}).items():
+        if rep.get('errors'):
+            print(f'{PROG}: warning: {name} output had {rep["errors"]} error(s), last: '
+                  f'{rep["last_error"]}', file=sys.stderr)
     if summary['status'] in ('diverged', 'failed'):
         print(f'{PROG}: simulation {summary["status"]}: {summary["message"]}', file=sys.stderr)
         return EXIT_DIVERGED
@@ -169,6 +182,99 @@ def cmd_run(args):
         print(f'{PROG}: {summary["message"]}', file=sys.stderr)
         return EXIT_INTERRUPTED
     return EXIT_OK
+
+
+def _warn_line(msg):
+    print(f'{PROG}: {msg}' if msg.startswith('warning') else f'{PROG}: warning: {msg}',
+          file=sys.stderr, flush=True)
+
+
+def _run_forcing(args, cfg):
+    """The forcing of ``run --bag`` (None without a bag); sets cfg['duration'] to the rest of
+    the bag's record when --duration is not given."""
+    if args.bag is None:
+        if args.bag_start:
+            raise UserError('--bag-start needs --bag')
+        return None
+    from .bagio import BagError
+    from .run_outputs import driving_kind
+    from .run_outputs import forcing_from_bag
+    kind = driving_kind(cfg)
+    if kind is None:
+        raise UserError(f'--bag drives a scour case (vertical_jet, seawall_overflow); case '
+                        f'{cfg["case"]!r} takes no input')
+    try:
+        forcing, end = forcing_from_bag(args.bag, kind, start=args.bag_start,
+                                        warn=_warn_line)
+    except BagError as e:
+        raise UserError(str(e)) from None
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    except OSError as e:
+        raise UserError(f'cannot read bag {args.bag}: {e}') from None
+    if args.duration is None and end is not None:
+        try:
+            cfg['duration'] = params.PARAMS['duration'].validate(end)
+        except ValueError as e:
+            raise UserError(f'the record of {args.bag} is too long to run whole ({e}); give '
+                            '--duration') from None
+    d = forcing.describe()
+    if d.get('topic'):
+        print(f'{PROG}: forcing {kind} from {d["topic"]} of {args.bag}: {d["samples"]} samples, '
+              f'model t = 0 at {args.bag_start:g} s after the first sample'
+              + (f'; scale {d["scale"]}' if d.get('scale') else ''), file=sys.stderr)
+    return forcing
+
+
+def _run_sinks(args, cfg, forcing):
+    """The MCAP and Rerun outputs of ``run`` (--mcap / record.dir, --rerun / rerun.file,
+    --rerun-connect / rerun.connect)."""
+    sinks = []
+    mcap_dir = args.mcap or cfg.get('record.dir') or None
+    rrd = args.rerun or cfg.get('rerun.file') or None
+    url = args.rerun_connect or cfg.get('rerun.connect') or None
+    if mcap_dir is not None:
+        cfg['record.dir'] = mcap_dir
+        if args.bag is not None:
+            src = os.path.realpath(args.bag)
+            src = src if os.path.isdir(src) else os.path.dirname(src)
+            if os.path.realpath(mcap_dir) == src:
+                raise UserError(f'--mcap {mcap_dir} is the folder of the input bag; choose '
+                                'another one')
+    if rrd is not None:
+        cfg['rerun.file'] = rrd
+    if url is not None:
+        cfg['rerun.connect'] = url
+    from . import run_outputs
+    if rrd is not None or url is not None:
+        try:
+            sinks.append(run_outputs.RerunSink(cfg, path=rrd, connect=url))
+        except ValueError as e:
+            raise UserError(f'--rerun-connect: {e}') from None
+        except OSError as e:
+            raise UserError(f'cannot write {rrd}: {e.strerror or e}') from None
+    if mcap_dir is not None:
+        from . import __version__
+        from .record import RecordError
+        info = {'case': cfg['case'], 'isph_twin_version': __version__,
+                'duration': cfg['duration'],
+                'stamps': 'header.stamp = log time = simulated time since the start of the run'}
+        source = None
+        if forcing is not None:
+            d = forcing.describe()
+            info.update({'bag': d['bag'], 'forcing_kind': d['kind'],
+                         'forcing_topic': d.get('topic') or '(none: missing in the bag)',
+                         'bag_start': d['bag_start'], 'bag_t0_ns': d['t0_ns'],
+                         'model_t0_ns': d['model_t0_ns']})
+            source = d.get('bag_metadata', {}).get(run_outputs.BAG_RECORD)
+        try:
+            sinks.append(run_outputs.McapSink(cfg, mcap_dir, run_info=info,
+                                              source_metadata=source))
+        except RecordError as e:
+            for s in sinks:
+                s.close()
+            raise UserError(f'--mcap: {e}') from None
+    return sinks
 
 
 def _g(v, fmt='.4g'):
@@ -184,11 +290,28 @@ def _print_summary(s, out_dir):
           f'max {_g(s["ppe_iterations_max"], "d")}')
     print('  final: ' + ', '.join(f'{k} = {_g(v)}' if isinstance(v, (int, float)) else
                                   f'{k} = {v}' for k, v in s['final'].items()))
+    if 'scour' in s:
+        sc = s['scour']
+        print(f'  scour: max depth {_g(sc["max_depth"])} m at x = {_g(sc["x_at_max"])} m, '
+              f'ridge {_g(sc["max_ridge"])} m, idle {_g(sc["idle_time"])} s of simulated time')
+    if 'forcing' in s:
+        f = s['forcing']
+        print(f'  forcing: {f["kind"]} from {f.get("topic") or "(none)"} of '
+              f'{f.get("bag", f.get("source"))}, {f["samples"]} samples')
     w = s['warnings']
     if w['count']:
         print(f'  warnings: {w["count"]} in {w["steps_with_warnings"]} steps '
               f'({len(w["by_kind"])} kinds; see summary.json)')
     print(f'  outputs: {out_dir}')
+    outs = s.get('outputs', {})
+    if 'mcap' in outs:
+        m = outs['mcap']
+        print(f'  mcap: {m.get("dir")}, {_g(m.get("messages"), "d")} messages, '
+              f'{_g((m.get("bytes") or 0) / 1e6, ".3g")} MB')
+    if 'rerun' in outs:
+        r = outs['rerun']
+        print(f'  rerun: {r.get("file") or r.get("connect")}, {_g(r.get("logged"), "d")} '
+              f'frames ({_g(r.get("dropped"), "d")} dropped)')
 
 
 def cmd_bench(args):
@@ -334,6 +457,16 @@ def cmd_replay(args):
     return EXIT_INTERRUPTED if stopped else EXIT_OK
 
 
+def cmd_node(args):
+    from .node import ros_argv
+    from .node import run
+    if args.config is not None and not os.path.isfile(args.config):
+        raise UserError(f'config file not found: {args.config}')
+    return run(ros_argv(f'{PROG} node', ['--ros-args', *args.ros_args]
+                        if args.ros_args is not None else [], args.config),
+               prog=f'{PROG} node')
+
+
 # ---------------------------------------------------------------------------------- parser
 def build_parser():
     parser = _Parser(prog=PROG, description='Stabilised ISPH digital twin: offline runs, '
@@ -344,14 +477,32 @@ def build_parser():
 
     p = sub.add_parser('run', help='run a case and write summary, series and plots',
                        description='Run CASE to its duration; write summary.json, series.csv, '
-                       'config.yaml and PNG plots into the output folder. Exit code 0 on '
-                       'success, 1 if the simulation diverged or failed, 2 on bad input.')
+                       'config.yaml and PNG plots into the output folder; optionally drive a '
+                       'scour case from a bag, record an MCAP bag and a Rerun recording. '
+                       'Ctrl-C or SIGTERM stops after the current step and closes every '
+                       'output. Exit code 0 on success, 1 if the simulation diverged or '
+                       'failed, 2 on bad input, 130 when stopped.')
     p.add_argument('case', metavar='CASE', help='one of: ' + ', '.join(CASE_NAMES))
     p.add_argument('--config', metavar='FILE',
                    help='ros__parameters YAML file; default: ' + CONFIG_SEARCH)
     p.add_argument('--duration', type=float, metavar='S',
-                   help='simulated time [s] (overrides duration of the config)')
+                   help='simulated time [s] (overrides duration of the config; with --bag '
+                   'the default is the rest of the record in the bag)')
     p.add_argument('--out', metavar='DIR', help='output folder (default: out/CASE)')
+    p.add_argument('--bag', metavar='BAG',
+                   help='drive a scour case from this bag (folder or .mcap) without DDS, as '
+                   'fast as it goes: /water_level or /inflow, whichever drives the case')
+    p.add_argument('--bag-start', type=float, default=0.0, metavar='S',
+                   help='model time 0 is S seconds after the first sample of the bag '
+                   '(default 0)')
+    p.add_argument('--mcap', metavar='DIR',
+                   help='record inputs and outputs (the topics of the node) as a rosbag2 MCAP '
+                   'bag in DIR (a bag already there is replaced)')
+    p.add_argument('--rerun', metavar='FILE.rrd', help='write a Rerun recording')
+    p.add_argument('--rerun-connect', metavar='URL',
+                   help='stream to a running Rerun viewer, e.g. '
+                   'rerun+http://127.0.0.1:9876/proxy (loopback only unless '
+                   'rerun.allow_remote)')
     p.add_argument('--set', action='append', metavar='NAME=VALUE',
                    help='override one parameter (repeatable), e.g. --set solver.dx=0.005; '
                    'VALUE is read as YAML')
@@ -438,6 +589,20 @@ def build_parser():
     p.add_argument('--delay', type=float, default=0.0, metavar='S',
                    help='wait S seconds before each pass (default 0)')
     p.set_defaults(func=cmd_replay)
+
+    p = sub.add_parser('node', help='run the ROS 2 twin node (water level / inflow in, scour '
+                       'and point clouds out)',
+                       description='Run the rclpy node isph_twin until Ctrl-C or SIGTERM. '
+                       'Parameters: --config FILE, then the --params-file and -p arguments '
+                       'after --ros-args (later ones win); without --config and without '
+                       '--params-file it loads config/twin_node.yaml (vertical jet, twin '
+                       'settings). Exit code 0 when stopped, 2 on bad parameters, 1 on failure.')
+    p.add_argument('--config', metavar='FILE',
+                   help='ros__parameters YAML file loaded first (lowest precedence)')
+    p.add_argument('--ros-args', dest='ros_args', nargs=argparse.REMAINDER, metavar='ARG',
+                   help='ROS arguments, e.g. --ros-args -p node.pacing:=free -r '
+                   '__ns:=/twin --params-file FILE')
+    p.set_defaults(func=cmd_node)
     return parser
 
 

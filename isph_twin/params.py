@@ -45,20 +45,34 @@ class Param:
                 raise ValueError(f'{self.name}: {value!r} is not one of {list(self.choices)}')
             return value
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(f'{self.name}: expected a number [{self.unit}], got {value!r}')
+            raise ValueError(f'{self.name}: expected a number [{self.unit}], got '
+                             f'{_short(value)}')
+        try:
+            as_float = float(value)
+        except OverflowError:           # an int beyond the float range
+            raise ValueError(f'{self.name}: {_short(value)} is out of range') from None
+        if not math.isfinite(as_float):
+            raise ValueError(f'{self.name}: must be finite, got {value!r}')
         if t is int:
-            if float(value) != int(value):
+            if isinstance(value, float) and not value.is_integer():
                 raise ValueError(f'{self.name}: expected an integer, got {value!r}')
             value = int(value)
         else:
-            value = float(value)
-        if not math.isfinite(value):
-            raise ValueError(f'{self.name}: must be finite, got {value!r}')
+            value = as_float
         if self.lo is not None and value < self.lo:
             raise ValueError(f'{self.name}: {value} [{self.unit}] is below the minimum {self.lo}')
         if self.hi is not None and value > self.hi:
             raise ValueError(f'{self.name}: {value} [{self.unit}] is above the maximum {self.hi}')
         return value
+
+
+def _short(value, n=60):
+    """repr() of a value for an error message, cut to ``n`` characters."""
+    try:
+        text = repr(value)
+    except ValueError:                  # an int too long to print
+        text = f'<{type(value).__name__}>'
+    return text if len(text) <= n else text[:n - 3] + '...'
 
 
 def _p(name, unit, default, description, lo=None, hi=None, choices=None):
@@ -317,13 +331,28 @@ def defaults():
     return {n: p.default for n, p in PARAMS.items()}
 
 
-def flatten(tree, prefix=''):
-    """Nested dict -> dotted names."""
+MAX_DEPTH = 8            # parameter names have at most three parts
+MAX_ENTRIES = 10000      # far more than PARAMS; a bound against YAML alias bombs
+
+
+def flatten(tree, prefix='', _count=None):
+    """Nested dict -> dotted names. ValueError for a section that is not a mapping, nesting
+    deeper than MAX_DEPTH or more than MAX_ENTRIES entries (YAML aliases can make a small file
+    describe a huge or cyclic tree)."""
+    if not isinstance(tree, dict):
+        raise ValueError(f'{prefix.rstrip(".") or "ros__parameters"}: expected a mapping of '
+                         f'parameters, got {type(tree).__name__}')
+    if prefix.count('.') >= MAX_DEPTH:
+        raise ValueError(f'{prefix.rstrip(".")}: nested more than {MAX_DEPTH} levels deep')
+    count = [0] if _count is None else _count
     out = {}
     for k, v in tree.items():
+        count[0] += 1
+        if count[0] > MAX_ENTRIES:
+            raise ValueError(f'more than {MAX_ENTRIES} entries')
         name = f'{prefix}{k}'
         if isinstance(v, dict):
-            out.update(flatten(v, name + '.'))
+            out.update(flatten(v, name + '.', count))
         else:
             out[name] = v
     return out

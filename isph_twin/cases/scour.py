@@ -89,7 +89,11 @@ class ScourCase:
 
     # -- to be provided by the cases
     def _apply_forcing(self):
-        """Set the inflow for the current time; return the volume flux [m^2/s] fed now."""
+        """Set the inflow for the current time (ramped at the start)."""
+        raise NotImplementedError
+
+    def demand(self):
+        """Volume flux per unit width [m^2/s] the input asks for (before the start ramp)."""
         raise NotImplementedError
 
     def _after_step(self, dt):
@@ -111,9 +115,9 @@ class ScourCase:
         return sph.max_speed(self.state.vel, self.state.kind) < self.idle_speed
 
     def step(self):
-        flux = self._apply_forcing()
+        self._apply_forcing()
         st = self.model.state
-        if self.is_idle(flux):
+        if self.is_idle(self.demand()):
             st.t += self.idle_interval
             self.idle_time += self.idle_interval
             return ScourStep(self.idle_interval, True, n_particles=st.n)
@@ -132,7 +136,7 @@ class ScourCase:
         return {'max_depth': sc['max_depth'], 'x_at_max': sc['x_at_max'],
                 'max_ridge': sc['max_ridge'], 'suspended': self.bed.n_suspended(),
                 'sand_grains': self.bed.n_total(), 'drive': self.drive_value(),
-                'flux': self.current_flux()}
+                'flux': self.current_flux(), 'bed_velocity_ratio': self.bed.last_ratio}
 
     def geometry(self):
         return [line for _, line in self.geometry_lines]
@@ -258,10 +262,12 @@ class VerticalJet(ScourCase):
     def current_flux(self):
         return self.inlet.flux
 
+    def demand(self):
+        return self.speed * self.B
+
     def _apply_forcing(self):
         ramp = 1.0 if self.ramp <= 0.0 else min(1.0, self.t / self.ramp)
         self.inlet.set_velocity(self.speed * ramp)
-        return self.inlet.flux
 
     def _after_step(self, dt):
         self.inlet.apply(self.model, dt)
@@ -375,11 +381,13 @@ class SeawallOverflow(ScourCase):
             return honma_discharge(self.level, self.zc, self.c, self.g)
         return self.inflow_u * self.inflow_depth, self.inflow_depth
 
+    def demand(self):
+        return self.discharge()[0]
+
     def _apply_forcing(self):
         q, depth = self.discharge()
         ramp = 1.0 if self.ramp <= 0.0 else min(1.0, self.t / self.ramp)
         self.inlet.set_flow(q * ramp, depth)
-        return self.inlet.q
 
     def _after_step(self, dt):
         self.inlet.apply(self.model, dt)

@@ -138,6 +138,9 @@ class SandBed:
         self.pick = np.zeros((int(ncol), int(nrow)))
         self.exported = 0
         self.counts = dict(detached=0, deposited=0, fallen=0, avalanched=0)
+        # largest u_t / u_bc over the surface grains: at the last update and over the run
+        self.last_ratio = 0.0
+        self.max_ratio = 0.0
         self._kernels()
         occ, _ = self._grid()
         self.h0 = self._heights(occ)
@@ -284,7 +287,12 @@ class SandBed:
         wsum = np.zeros(idx.size)
         sample_velocity(idx, nrm, st.pos, st.vel, st.kind, start, nbr, self.h, u, wsum)
         ut, ubc = self._threshold(nrm, theta, u)
-        above = (wsum > 0.0) & (ut > ubc)
+        wet = wsum > 0.0
+        if wet.any():
+            r = float(np.max(ut[wet] / np.maximum(ubc[wet], 1e-12)))
+            self.last_ratio = r
+            self.max_ratio = max(self.max_ratio, r)
+        above = wet & (ut > ubc)
         if self.instant:
             go = above
         else:

@@ -1,0 +1,972 @@
+"""ROS 2 node ``isph_twin``: the digital twin in near real time.
+
+Water level (``water_level``, geometry_msgs/PointStamped, point.z [m] above the model datum) or
+inflow (``inflow``, geometry_msgs/TwistStamped, twist.linear [m/s]) drive a
+:class:`isph_twin.twin.Twin`; the case decides which (``Twin.forcing_kind``), the other input is
+checked and recorded but not applied (one warning). Out: ``scour_depth`` (std_msgs/Float64,
+reliable, transient local), its stamped companion ``scour_depth_stamped``
+(geometry_msgs/PointStamped: point.x = where the scour is deepest, point.z = the maximum scour
+depth, a positive depth below the initial bed, not an elevation), ``bed_profile`` and
+``particles`` (sensor_msgs/PointCloud2, see :mod:`isph_twin.ros_conv`; reliable, transient local:
+a late subscriber gets the last good cloud) and ``/diagnostics``. Services ``~/reset``
+(std_srvs/Trigger) and ``~/pause`` (std_srvs/SetBool). Every parameter of
+:data:`isph_twin.params.PARAMS` is a ROS parameter; the ``node.*`` ones can change live, the
+model ones are read-only.
+
+Time. The inputs' ``header.stamp`` define the input time axis (node clock: system time, or
+``/clock`` with ``use_sim_time``). The first accepted sample of the driving input fixes the
+origin t0: model time t corresponds to input time t0 + t, and every output header carries that
+stamp, the simulated time its data belong to. The forcing applied at model time t is the
+linear interpolation of the samples at t0 + t, held before the first and after the newest one.
+With ``node.pacing`` = realtime the model may advance to the newest stamp plus the clock time
+since that sample arrived (so it keeps going, on held forcing, when samples stop); input: to
+the newest stamp only; free: as fast as it can. A step starts only when it will end by that
+target (judged by the previous time step), so the model trails the input time by less than one
+step and never stamps an output ahead of it.
+
+QoS. Inputs: best effort, keep last ``node.input_queue`` (matches reliable and best-effort
+publishers; only the newest forcing matters). scour_depth, scour_depth_stamped, bed_profile,
+particles: reliable, transient local, depth 1. /diagnostics: reliable, depth 10, on the steady
+clock (it keeps coming when /clock stalls); its header, like every output header, carries the
+simulated time.
+
+Threads. Subscriptions, services, parameter and diagnostics callbacks run on the executor and
+never block: a sample passes the cheap checks (finite, frame, stamp order and skew) there and
+goes into a bounded drop-oldest inbox; a worker thread owns the Twin, drains the inbox between
+steps (the Twin's own range check, then the forcing series), steps, and publishes at the
+configured wall-clock rates. When the solver is slower than the input clock the lag grows,
+diagnostics turn WARN, and the model catches up when the flow allows (idle steps are cheap).
+A diverged model (``SimulationDiverged``) stops, diagnostics report ERROR, the last good outputs
+stay latched; ``~/reset`` starts it again. ``~/reset`` and ``~/pause`` answer at once; the
+worker applies them between steps (after the step in progress). A reset returns the model to
+its initial state, publishes it, and makes model time 0 the current input time (the newest
+sample is held until the next); a pause survives a reset; on resume the paused time is not
+caught up (the origin moves by the pause).
+"""
+
+import collections
+import math
+import os
+import sys
+import threading
+import time
+import traceback
+
+from . import params
+from .ros_conv import NS_PER_S
+from .ros_conv import seconds_to_ns
+
+# node.* parameters that cannot change while the node runs (QoS and buffer sizes)
+READ_ONLY_NODE = frozenset({'node.input_queue', 'node.forcing_backlog'})
+INPUT_KINDS = ('inflow', 'water_level')
+DIAG_NAME = 'isph_twin: twin'
+
+
+def is_live(name):
+    """True for the parameters the node applies while it runs (node.*, except queue sizes)."""
+    return name.startswith('node.') and name not in READ_ONLY_NODE
+
+
+def node_settings(cfg):
+    """The node.* part of a flat config."""
+    return {k: v for k, v in cfg.items() if k.startswith('node.')}
+
+
+class ConfigError(ValueError):
+    """The node cannot start with these parameters; the message says why."""
+
+
+class InputRejected(ValueError):
+    """An input sample was refused; ``what`` is the check that failed (for counting and
+    throttling): nonfinite, frame, stamp, range."""
+
+    def __init__(self, what, reason):
+        super().__init__(reason)
+        self.what = what
+
+
+def check_frame_id(frame_id):
+    """Raise ValueError unless ``frame_id`` is a usable tf2 frame name."""
+    if not frame_id:
+        raise ValueError('node.frame_id: must not be empty')
+    if frame_id.startswith('/'):
+        raise ValueError(f'node.frame_id: {frame_id!r} must not start with "/" (tf2 names)')
+    if any(c.isspace() for c in frame_id):
+        raise ValueError(f'node.frame_id: {frame_id!r} must not contain white space')
+
+
+# ------------------------------------------------------------------- pure parts (no rclpy)
+class InputGate:
+    """Cheap checks of one input sample, done on the executor thread: finite values, the
+    expected frame (or empty), a set stamp, not too far ahead of the clock, and stamps that do
+    not go backwards (per input; an equal stamp replaces the previous sample)."""
+
+    def __init__(self):
+        self.newest = {}
+
+    def check(self, kind, stamp_ns, frame_id, values, expected_frame, now_ns=0,
+              max_future_ns=0):
+        for v in values:
+            if not math.isfinite(v):
+                raise InputRejected('nonfinite', f'{kind}: non-finite value {v!r}')
+        if frame_id and frame_id != expected_frame:
+            raise InputRejected('frame', f'{kind}: frame_id {frame_id!r} is not the model '
+                                f'frame {expected_frame!r}')
+        if stamp_ns <= 0:
+            raise InputRejected('stamp', f'{kind}: header.stamp is unset ({stamp_ns} ns)')
+        if max_future_ns > 0 and now_ns > 0 and stamp_ns > now_ns + max_future_ns:
+            raise InputRejected('stamp', f'{kind}: stamp is {(stamp_ns - now_ns) / NS_PER_S:.3f}'
+                                f' s ahead of the node clock')
+        prev = self.newest.get(kind)
+        if prev is not None and stamp_ns < prev:
+            raise InputRejected('stamp', f'{kind}: stamp goes backwards by '
+                                f'{(prev - stamp_ns) / NS_PER_S:.6f} s')
+        self.newest[kind] = stamp_ns
+
+
+class ForcingSeries:
+    """Samples of one input on the input time axis (int ns), oldest first, at most ``maxlen``
+    (older ones are dropped). :meth:`at` interpolates linearly and holds the first value before
+    the first sample and the newest after the newest."""
+
+    def __init__(self, maxlen=10000):
+        if maxlen < 2:
+            raise ValueError('ForcingSeries needs room for at least 2 samples')
+        self._t = collections.deque(maxlen=maxlen)
+        self._v = collections.deque(maxlen=maxlen)
+
+    def __len__(self):
+        return len(self._t)
+
+    def add(self, t_ns, value):
+        value = tuple(float(v) for v in value)
+        if self._t:
+            if len(value) != len(self._v[-1]):
+                raise ValueError(f'sample has {len(value)} components, expected '
+                                 f'{len(self._v[-1])}')
+            if t_ns < self._t[-1]:
+                raise InputRejected('stamp', 'stamp goes backwards')
+            if t_ns == self._t[-1]:
+                self._v[-1] = value
+                return
+        self._t.append(int(t_ns))
+        self._v.append(value)
+
+    @property
+    def newest(self):
+        """(t_ns, value) of the newest sample, or None."""
+        return (self._t[-1], self._v[-1]) if self._t else None
+
+    def at(self, t_ns):
+        """Forcing at ``t_ns``, or None when there is no sample."""
+        if not self._t:
+            return None
+        if t_ns <= self._t[0]:
+            return self._v[0]
+        if t_ns >= self._t[-1]:
+            return self._v[-1]
+        # after prune() the bracket is near the front: scan from the left
+        for i in range(1, len(self._t)):
+            if self._t[i] > t_ns:
+                ta, tb = self._t[i - 1], self._t[i]
+                w = (t_ns - ta) / (tb - ta)
+                va, vb = self._v[i - 1], self._v[i]
+                return tuple(a + w * (b - a) for a, b in zip(va, vb))
+        return self._v[-1]   # not reached
+
+    def prune(self, t_ns):
+        """Drop samples no longer needed for times >= ``t_ns`` (keeps the one at or before)."""
+        while len(self._t) >= 2 and self._t[1] <= t_ns:
+            self._t.popleft()
+            self._v.popleft()
+
+    def restart(self):
+        """Keep only the newest sample (after a reset: it is held until the next one)."""
+        while len(self._t) > 1:
+            self._t.popleft()
+            self._v.popleft()
+
+
+def input_clock_ns(newest_ns, recv_ns, now_ns):
+    """Current time on the input axis: the newest stamp plus the node-clock time since it
+    arrived (never less than the stamp, e.g. when /clock jumps back)."""
+    return newest_ns + max(0, now_ns - recv_ns)
+
+
+def pacing_target_ns(pacing, newest_ns, recv_ns, now_ns):
+    """Input time the model may advance to; None means unbounded (free pacing)."""
+    if pacing == 'free':
+        return None
+    if pacing == 'input':
+        return newest_ns
+    if pacing == 'realtime':
+        return input_clock_ns(newest_ns, recv_ns, now_ns)
+    raise ValueError(f'unknown pacing {pacing!r}')
+
+
+class Throttle:
+    """At most one message per ``period`` seconds per key; counts what it held back."""
+
+    def __init__(self, clock=time.monotonic):
+        self._clock = clock
+        self._last = {}
+        self._held = collections.Counter()
+        self._lock = threading.Lock()
+
+    def __call__(self, key, period):
+        """Return None to stay quiet, else the number of messages held back since the last."""
+        now = self._clock()
+        with self._lock:
+            last = self._last.get(key)
+            if last is not None and now - last < period:
+                self._held[key] += 1
+                return None
+            self._last[key] = now
+            return self._held.pop(key, 0)
+
+
+def _values_text(values):
+    return '' if values is None else ' '.join(f'{v:.6g}' for v in values)
+
+
+def _suffix(held):
+    return f' ({held} more since the last report)' if held else ''
+
+
+class Runner:
+    """Drives a Twin from input samples on a worker thread. No rclpy: the clock is a callable
+    returning node-clock nanoseconds, ``sink`` gets the outputs (publish_scour,
+    publish_bed_profile, publish_particles: stamp in ns and the Twin's data), ``log`` is a
+    logger with info/warning/error. Thread use: :meth:`offer`, :meth:`reject`, :meth:`request`
+    and :meth:`report` from the executor; :meth:`run` on the worker."""
+
+    def __init__(self, twin, settings, clock_ns, sink, log, monotonic=time.monotonic):
+        from .core.solver import SimulationDiverged
+        self._diverged_exc = SimulationDiverged
+        self.tw = twin
+        self.kind = twin.forcing_kind
+        if self.kind not in INPUT_KINDS:
+            raise ValueError(f'Twin.forcing_kind must be one of {INPUT_KINDS}, got '
+                             f'{self.kind!r}')
+        self.settings = dict(settings)
+        self._clock_ns = clock_ns
+        self._sink = sink
+        self._log = log
+        self._mono = monotonic
+        self._throttle = Throttle(monotonic)
+        self._lock = threading.Lock()
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        backlog = int(settings['node.forcing_backlog'])
+        self._inbox = collections.deque(maxlen=backlog)
+        self._commands = collections.deque()
+        self.series = ForcingSeries(backlog)
+        # state: written by the worker (rejections also by the executor), read by report()
+        self.state = 'waiting'
+        self.error = ''
+        self.t0_ns = int(clock_ns())    # provisional until the first driving sample
+        self.anchored = False
+        self.newest_ns = None
+        self.newest_recv_ns = None
+        self.sim_t = float(twin.t)
+        self.forcing = None
+        self.recorded = {}
+        self.steps = 0
+        self.idle_steps = 0
+        self.busy_s = 0.0
+        self.last_dt = float('nan')
+        self.ppe_iterations = 0
+        self.ppe_residual = float('nan')
+        self.n_particles = len(twin.particles()['kind'])
+        self.max_depth = float('nan')
+        self.rejected = 0
+        self.rejected_by = collections.Counter()
+        self.last_rejection = ''
+        self.dropped = 0
+        self.model_warnings = 0
+        self.last_model_warning = ''
+        self.published = collections.Counter()
+        self._last_pub = {}
+        self._paused_at = None
+        self._paused_from = 'running'
+        self._warned_unused = False
+        self._prev_report = None
+        self._rejected_at_report = 0
+
+    # ------------------------------------------------------------------ executor side
+    def offer(self, kind, stamp_ns, values, recv_ns):
+        """Queue a sample that passed the gate (never blocks; the oldest drops when full)."""
+        with self._lock:
+            if len(self._inbox) == self._inbox.maxlen:
+                self.dropped += 1
+            self._inbox.append((kind, int(stamp_ns), tuple(values), int(recv_ns)))
+        self._wake.set()
+
+    def reject(self, kind, exc):
+        """Count a refused sample and warn (throttled per input and check)."""
+        what = getattr(exc, 'what', 'range')
+        with self._lock:
+            self.rejected += 1
+            self.rejected_by[f'{kind}.{what}'] += 1
+            self.last_rejection = str(exc)
+            total = self.rejected
+        held = self._throttle(('reject', kind, what), self.settings['node.warn_throttle'])
+        if held is not None:
+            self._log.warning(f'rejected input: {exc} ({total} rejected in all)'
+                              + _suffix(held))
+
+    def request(self, command):
+        """Queue 'reset', 'pause' or 'resume' for the worker."""
+        if command not in ('reset', 'pause', 'resume'):
+            raise ValueError(f'unknown command {command!r}')
+        with self._lock:
+            self._commands.append(command)
+        self._wake.set()
+
+    def stop(self):
+        self._stop.set()
+        self._wake.set()
+
+    def stamp_ns(self):
+        """Input-axis stamp of the current model time."""
+        return self.t0_ns + seconds_to_ns(self.sim_t)
+
+    def report(self):
+        """(level, message, values) for diagnostics; the real-time factor and solver speed are
+        taken over the time since the previous call."""
+        s = self.settings
+        now_ns = self._clock_ns()
+        mono = self._mono()
+        with self._lock:
+            state, error, sim_t = self.state, self.error, self.sim_t
+            busy, rejected, last_rej = self.busy_s, self.rejected, self.last_rejection
+            newest, recv, t0 = self.newest_ns, self.newest_recv_ns, self.t0_ns
+            by = dict(self.rejected_by)
+            recorded = dict(self.recorded)
+        prev = self._prev_report
+        self._prev_report = (mono, sim_t, busy)
+        rtf = speed = float('nan')
+        if prev is not None and mono > prev[0]:
+            rtf = (sim_t - prev[1]) / (mono - prev[0])
+            if busy > prev[2]:
+                speed = (sim_t - prev[1]) / (busy - prev[2])
+        new_rejections = rejected - self._rejected_at_report
+        self._rejected_at_report = rejected
+        lag = lag_clock = age = float('nan')
+        if newest is not None:
+            lag = (newest - t0) / NS_PER_S - sim_t
+            lag_clock = (input_clock_ns(newest, recv, now_ns) - t0) / NS_PER_S - sim_t
+            age = max(0, now_ns - recv) / NS_PER_S
+        level, notes = 'OK', []
+        if state in ('diverged', 'failed'):
+            level = 'ERROR'
+            notes.append(error)
+        elif state == 'running':
+            behind = lag_clock if s['node.pacing'] == 'realtime' else lag
+            if behind > s['node.lag_warn']:
+                level = 'WARN'
+                notes.append(f'lagging {behind:.2f} s behind the input'
+                             + ('' if math.isnan(rtf) else f', real-time factor {rtf:.2f}'))
+                held = self._throttle(('lag',), s['node.warn_throttle'])
+                if held is not None:
+                    self._log.warning(f'solver {notes[-1]} (sim time {sim_t:.3f} s)')
+            if s['node.input_timeout'] > 0 and age > s['node.input_timeout']:
+                level = 'WARN'
+                notes.append(f'no {self.kind} for {age:.1f} s (holding the last value)')
+        if new_rejections:
+            if level == 'OK':
+                level = 'WARN'
+            notes.append(f'{new_rejections} input(s) rejected, last: {last_rej}')
+        message = state + (': ' + '; '.join(notes) if notes else '')
+        values = collections.OrderedDict([
+            ('state', state),
+            ('case', self.tw_case()),
+            ('forcing_kind', self.kind),
+            ('pacing', s['node.pacing']),
+            ('sim_time', sim_t),
+            ('stamp', self.t0_ns + seconds_to_ns(sim_t)),
+            ('real_time_factor', rtf),
+            ('solver_speed', speed),
+            ('lag', lag),
+            ('lag_clock', lag_clock),
+            ('input_age', age),
+            ('particles', self.n_particles),
+            ('steps', self.steps),
+            ('idle_steps', self.idle_steps),
+            ('dt', self.last_dt),
+            ('ppe_iterations', self.ppe_iterations),
+            ('ppe_residual', self.ppe_residual),
+            ('max_scour_depth', self.max_depth),
+            ('forcing', _values_text(self.forcing)),
+            ('rejected_inputs', rejected),
+            ('rejected_by', ' '.join(f'{k}={v}' for k, v in sorted(by.items()))),
+            ('last_rejection', last_rej),
+            ('dropped_inputs', self.dropped),
+            ('outputs_published', ' '.join(f'{k}={v}' for k, v in
+                                           sorted(self.published.items()))),
+            ('model_warnings', self.model_warnings),
+            ('last_model_warning', self.last_model_warning),
+            ('error', error),
+        ])
+        for kind, (stamp, vals) in sorted(recorded.items()):
+            values[f'recorded_{kind}'] = _values_text(vals)
+        return level, message, values
+
+    def tw_case(self):
+        cfg = getattr(self.tw, 'cfg', None)
+        return str(cfg.get('case', '')) if isinstance(cfg, dict) else ''
+
+    # ------------------------------------------------------------------ worker side
+    def run(self):
+        """Worker loop until :meth:`stop`; never raises."""
+        try:
+            self.start_outputs()
+        except Exception as e:     # noqa: B902 (the worker must not die)
+            self._fail(e)
+        while not self._stop.is_set():
+            try:
+                self.iterate()
+            except Exception as e:     # noqa: B902
+                self._fail(e)
+
+    def start_outputs(self):
+        """Publish every output once (the initial state, or the state after a reset)."""
+        self._publish(force=True)
+
+    def _fail(self, exc):
+        with self._lock:
+            self.state = 'failed'
+            self.error = f'{type(exc).__name__}: {exc}'
+        self._log.error(f'twin worker failed: {self.error}\n{traceback.format_exc()}')
+
+    def _wait(self, seconds):
+        self._wake.wait(seconds)
+
+    def iterate(self):
+        """One pass: commands, inbox, then one step or a wait."""
+        self._wake.clear()
+        self._commands_pass()
+        self._ingest()
+        if self.state in ('diverged', 'failed', 'paused') or not self.anchored:
+            self._wait(0.1)
+            return
+        s = self.settings
+        t_in = self.stamp_ns()
+        target = pacing_target_ns(s['node.pacing'], self.newest_ns, self.newest_recv_ns,
+                                  self._clock_ns())
+        # a step may start only when it ends by the target (estimated by the previous dt): the
+        # model never runs ahead of the input time, it trails it by less than one step
+        est = seconds_to_ns(self.last_dt) if math.isfinite(self.last_dt) else 0
+        if target is not None and (t_in >= target or t_in + est > target):
+            if s['node.pacing'] == 'realtime':
+                self._wait(min(0.05, max(0.001, (t_in + est - target) / NS_PER_S)))
+            else:
+                self._wait(0.1)
+            return
+        forcing = self.series.at(t_in)
+        self._apply(forcing)
+        self.forcing = forcing
+        t_start = self._mono()
+        try:
+            rep = self.tw.step()
+        except self._diverged_exc as e:
+            with self._lock:
+                self.state = 'diverged'
+                self.error = f'model diverged at t = {self.sim_t:.4f} s: {e}'
+            self._log.error(self.error + '; keeping the last good outputs, call ~/reset')
+            return
+        busy = self._mono() - t_start
+        with self._lock:
+            self.sim_t = float(self.tw.t)
+            self.busy_s += busy
+            self.steps += 1
+            self.last_dt = float(rep.dt)
+            if rep.idle:
+                self.idle_steps += 1
+            else:
+                self.ppe_iterations = int(rep.ppe_iterations)
+                self.ppe_residual = float(rep.ppe_residual)
+            self.n_particles = int(rep.n_particles)
+        self.series.prune(self.stamp_ns())
+        if rep.warnings:
+            self.model_warnings += len(rep.warnings)
+            self.last_model_warning = str(rep.warnings[-1])
+            held = self._throttle(('model',), s['node.warn_throttle'])
+            if held is not None:
+                self._log.warning(f'model at t = {self.sim_t:.4f} s: {rep.warnings[-1]}'
+                                  + _suffix(held))
+        self._publish()
+
+    def _apply(self, values, kind=None):
+        """Set the forcing (the Twin applies it only for its driving input; it raises
+        ValueError for a value out of its range). Checking a sample this way is harmless: the
+        interpolated forcing is set again before every step."""
+        if (kind or self.kind) == 'inflow':
+            self.tw.set_inflow(*values)
+        else:
+            self.tw.set_water_level(values[0])
+
+    def _ingest(self):
+        with self._lock:
+            items = list(self._inbox)
+            self._inbox.clear()
+        for kind, stamp, values, recv in items:
+            try:
+                self._apply(values, kind)
+            except ValueError as e:
+                self.reject(kind, InputRejected('range', f'{kind}: {e}'))
+                continue
+            if kind != self.kind:
+                with self._lock:
+                    self.recorded[kind] = (stamp, values)
+                if not self._warned_unused:
+                    self._warned_unused = True
+                    self._log.warning(f'{kind} is recorded but not applied: this case is '
+                                      f'driven by {self.kind}')
+                continue
+            try:
+                self.series.add(stamp, values)
+            except InputRejected as e:
+                self.reject(kind, e)
+                continue
+            with self._lock:
+                if not self.anchored:
+                    self.t0_ns = stamp
+                    self.anchored = True
+                    if self.state == 'waiting':
+                        self.state = 'running'
+                    self._log.info(f'first {kind} sample: model time 0 is stamp '
+                                   f'{stamp / NS_PER_S:.9f} s')
+                self.newest_ns = stamp
+                self.newest_recv_ns = recv
+
+    def _input_now(self):
+        if self.newest_ns is None:
+            return None
+        if self.settings['node.pacing'] == 'input':
+            return self.newest_ns
+        return input_clock_ns(self.newest_ns, self.newest_recv_ns, self._clock_ns())
+
+    def _commands_pass(self):
+        while True:
+            with self._lock:
+                if not self._commands:
+                    return
+                cmd = self._commands.popleft()
+            if cmd == 'reset':
+                self._reset()
+            elif cmd == 'pause':
+                if self.state != 'paused':
+                    self._paused_from = self.state
+                    self._paused_at = self._input_now()
+                    with self._lock:
+                        self.state = 'paused'
+                    self._log.info(f'paused at t = {self.sim_t:.4f} s')
+            elif cmd == 'resume' and self.state == 'paused':
+                now = self._input_now()
+                if (self.settings['node.pacing'] != 'free' and self._paused_at is not None
+                        and now is not None):
+                    self.t0_ns += max(0, now - self._paused_at)   # no catch-up burst
+                with self._lock:
+                    state = self._paused_from
+                    if state in ('waiting', 'paused'):
+                        state = 'running' if self.anchored else 'waiting'
+                    self.state = state
+                self._log.info(f'resumed at t = {self.sim_t:.4f} s')
+
+    def _reset(self):
+        self.tw.reset()
+        now = self._input_now()
+        with self._lock:
+            self.sim_t = float(self.tw.t)
+            if now is not None:
+                self.t0_ns = now
+                self.series.restart()
+            else:
+                self.t0_ns = int(self._clock_ns())
+            if self.state == 'paused':      # a reset keeps a pause; resume continues
+                self._paused_from = 'running' if self.anchored else 'waiting'
+                self._paused_at = now
+            else:
+                self.state = 'running' if self.anchored else 'waiting'
+            self.error = ''
+            self.steps = self.idle_steps = 0
+            self.busy_s = 0.0
+            self._prev_report = None
+        self._log.info(f'reset: model time 0 is stamp {self.t0_ns / NS_PER_S:.9f} s')
+        self.start_outputs()
+
+    def _due(self, topic, rate, now, force):
+        if rate <= 0.0:
+            return False
+        last = self._last_pub.get(topic)
+        if force or last is None or now - last >= 1.0 / rate:
+            self._last_pub[topic] = now
+            return True
+        return False
+
+    def _publish(self, force=False):
+        s = self.settings
+        now = self._mono()
+        stamp = self.stamp_ns()
+        if self._due('scour', s['node.scour_rate'], now, force):
+            sc = self.tw.scour()
+            self.max_depth = float(sc['max_depth'])
+            self._sink.publish_scour(stamp, sc)
+            self.published['scour'] += 1
+        if self._due('bed_profile', s['node.bed_profile_rate'], now, force):
+            self._sink.publish_bed_profile(stamp, self.tw.bed_profile())
+            self.published['bed_profile'] += 1
+        if self._due('particles', s['node.particles_rate'], now, force):
+            parts = self.tw.particles()
+            self.n_particles = len(parts['kind'])
+            self._sink.publish_particles(stamp, parts)
+            self.published['particles'] += 1
+
+
+# ------------------------------------------------------------------------------ ROS side
+_ROS_TYPE = {bool: 'a bool', int: 'an integer', float: 'a double', str: 'a string'}
+
+
+def _descriptor(p, read_only):
+    from rcl_interfaces.msg import FloatingPointRange
+    from rcl_interfaces.msg import IntegerRange
+    from rcl_interfaces.msg import ParameterDescriptor
+    from rcl_interfaces.msg import ParameterType
+    types = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+             float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
+    d = ParameterDescriptor(name=p.name, type=types[p.type],
+                            description=f'{p.description} [{p.unit}]', read_only=read_only)
+    if p.choices:
+        d.additional_constraints = 'one of: ' + ', '.join(p.choices)
+    if p.type is float and (p.lo is not None or p.hi is not None):
+        lo = -math.inf if p.lo is None else float(p.lo)
+        hi = math.inf if p.hi is None else float(p.hi)
+        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    elif p.type is int and (p.lo is not None or p.hi is not None):
+        lo = -2 ** 63 if p.lo is None else int(p.lo)
+        hi = 2 ** 63 - 1 if p.hi is None else int(p.hi)
+        d.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=1)]
+    return d
+
+
+def cloud_rate_mb(n_particles, rate, decimation):
+    """Bandwidth of the particles cloud [MB/s]."""
+    from .ros_conv import cloud_bytes
+    return rate * cloud_bytes(-(-int(n_particles) // int(decimation))) / 1.0e6
+
+
+def check_cloud_rate(n_particles, settings):
+    """Raise ValueError when the particles cloud would exceed node.max_cloud_rate."""
+    rate, dec = settings['node.particles_rate'], settings['node.particles_decimation']
+    mb = cloud_rate_mb(n_particles, rate, dec)
+    if mb > settings['node.max_cloud_rate']:
+        raise ValueError(f'unsafe: the particles cloud would need {mb:.1f} MB/s '
+                         f'({n_particles} particles / {dec} at {rate} Hz), above '
+                         f'node.max_cloud_rate = {settings["node.max_cloud_rate"]} MB/s; '
+                         f'raise node.particles_decimation or lower node.particles_rate')
+
+
+def make_node_class():
+    """The rclpy Node subclass (built on first use: importing this module loads message types
+    only, not the rclpy node machinery)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PointStamped
+    from geometry_msgs.msg import TwistStamped
+    from rcl_interfaces.msg import SetParametersResult
+    from rclpy.clock import Clock
+    from rclpy.clock import ClockType
+    import rclpy.exceptions
+    from rclpy.node import Node
+    from rclpy.qos import DurabilityPolicy
+    from rclpy.qos import HistoryPolicy
+    from rclpy.qos import QoSProfile
+    from rclpy.qos import ReliabilityPolicy
+    from sensor_msgs.msg import PointCloud2
+    from std_msgs.msg import Float64
+    from std_srvs.srv import SetBool
+    from std_srvs.srv import Trigger
+
+    from . import ros_conv
+
+    class TwinNode(Node):
+        """The isph_twin node (see the module docstring)."""
+
+        def __init__(self, twin_factory=None):
+            super().__init__(params.NODE_NAME)
+            cfg = self._declare_parameters()
+            self.settings = node_settings(cfg)
+            if twin_factory is None:
+                from .twin import Twin as twin_factory
+            try:
+                self.tw = twin_factory(cfg)
+            except ValueError as e:
+                raise ConfigError(f'cannot build the twin: {e}') from None
+            self._gate = InputGate()
+            log = self.get_logger()
+            self.runner = Runner(self.tw, self.settings,
+                                 lambda: self.get_clock().now().nanoseconds, self, log)
+            try:
+                check_cloud_rate(self.runner.n_particles, self.settings)
+            except ValueError as e:
+                raise ConfigError(str(e)) from None
+
+            latched = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                                 reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            inputs = QoSProfile(depth=self.settings['node.input_queue'],
+                                history=HistoryPolicy.KEEP_LAST,
+                                reliability=ReliabilityPolicy.BEST_EFFORT,
+                                durability=DurabilityPolicy.VOLATILE)
+            self._pub_scour = self.create_publisher(Float64, 'scour_depth', latched)
+            self._pub_scour_st = self.create_publisher(PointStamped, 'scour_depth_stamped',
+                                                       latched)
+            self._pub_bed = self.create_publisher(PointCloud2, 'bed_profile', latched)
+            self._pub_parts = self.create_publisher(PointCloud2, 'particles', latched)
+            self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+            self.create_subscription(PointStamped, 'water_level', self._on_water_level,
+                                     inputs)
+            self.create_subscription(TwistStamped, 'inflow', self._on_inflow, inputs)
+            self.create_service(Trigger, '~/reset', self._on_reset)
+            self.create_service(SetBool, '~/pause', self._on_pause)
+            # diagnostics run on the steady clock: they keep coming when /clock stalls
+            self._diag_timer = self.create_timer(1.0 / self.settings['node.diagnostics_rate'],
+                                                 self._on_diagnostics,
+                                                 clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.add_on_set_parameters_callback(self._on_set_parameters)
+            self.add_post_set_parameters_callback(self._post_set_parameters)
+            self._worker = threading.Thread(target=self.runner.run, name='isph_twin_solver',
+                                            daemon=True)
+            self.context.on_shutdown(self.runner.stop)     # SIGINT/SIGTERM stop the worker
+            log.info(f'case {cfg["case"]}: {self.runner.n_particles} particles, driven by '
+                     f'{self.runner.kind}; pacing {self.settings["node.pacing"]}; frame '
+                     f'{self.settings["node.frame_id"]!r}')
+
+        # -------------------------------------------------------------- parameters
+        def _declare_parameters(self):
+            # rclpy keeps the command-line and file overrides here (no public accessor)
+            overrides = getattr(self, '_parameter_overrides', None) or {}
+            for p in params.PARAMS.values():
+                try:
+                    self.declare_parameter(p.name, p.default,
+                                           _descriptor(p, read_only=not is_live(p.name)))
+                except rclpy.exceptions.InvalidParameterTypeException:
+                    given = overrides[p.name].value if p.name in overrides else '?'
+                    raise ConfigError(f'{p.name}: {given!r} is {_ROS_TYPE.get(type(given))}, '
+                                      f'the parameter is {_ROS_TYPE[p.type]}'
+                                      + (' (write 2.0, not 2)' if p.type is float else '')
+                                      ) from None
+                except rclpy.exceptions.InvalidParameterValueException as e:
+                    reason = str(e)
+                    if p.name in overrides:
+                        try:
+                            p.validate(overrides[p.name].value)
+                        except ValueError as v:
+                            reason = str(v)
+                    raise ConfigError(reason if p.name in reason else f'{p.name}: {reason}'
+                                      ) from None
+            cfg = {n: self.get_parameter(n).value for n in params.PARAMS}
+            try:
+                cfg = params.validate(cfg)
+                check_frame_id(cfg['node.frame_id'])
+            except ValueError as e:
+                raise ConfigError(str(e)) from None
+            # rclpy ignores overrides of undeclared names: a typo would go unnoticed
+            unknown = sorted(n for n in overrides if not self.has_parameter(n))
+            for n in unknown:
+                self.get_logger().warning(f'parameter {n!r} is not declared by this node and '
+                                          f'is ignored (see isph-twin params)')
+            return cfg
+
+        def _on_set_parameters(self, plist):
+            new = dict(self.settings)
+            for p in plist:
+                if p.name not in params.PARAMS:
+                    continue
+                if not is_live(p.name):
+                    return SetParametersResult(
+                        successful=False,
+                        reason=f'{p.name} is read-only while the node runs (restart with the '
+                        f'new value)')
+                try:
+                    new[p.name] = params.PARAMS[p.name].validate(p.value)
+                    if p.name == 'node.frame_id':
+                        check_frame_id(new[p.name])
+                except ValueError as e:
+                    return SetParametersResult(successful=False, reason=str(e))
+            try:
+                check_cloud_rate(self.runner.n_particles, new)
+            except ValueError as e:
+                return SetParametersResult(successful=False, reason=str(e))
+            return SetParametersResult(successful=True)
+
+        def _post_set_parameters(self, plist):
+            new = dict(self.settings)
+            for p in plist:
+                if p.name in params.PARAMS and is_live(p.name):
+                    new[p.name] = params.PARAMS[p.name].validate(p.value)
+            old_rate = self.settings['node.diagnostics_rate']
+            self.settings = new
+            self.runner.settings = new
+            if new['node.diagnostics_rate'] != old_rate:
+                self._diag_timer.timer_period_ns = int(NS_PER_S / new['node.diagnostics_rate'])
+                self._diag_timer.reset()
+
+        # -------------------------------------------------------------- inputs
+        def _on_water_level(self, msg):
+            self._on_input('water_level', msg.header, (msg.point.z,))
+
+        def _on_inflow(self, msg):
+            v = msg.twist.linear
+            self._on_input('inflow', msg.header, (v.x, v.y, v.z))
+
+        def _on_input(self, kind, hdr, values):
+            now = self.get_clock().now().nanoseconds
+            stamp = ros_conv.stamp_to_ns(hdr.stamp)
+            s = self.settings
+            try:
+                self._gate.check(kind, stamp, hdr.frame_id, values, s['node.frame_id'], now,
+                                 seconds_to_ns(s['node.max_future_stamp']))
+            except InputRejected as e:
+                self.runner.reject(kind, e)
+                return
+            self.runner.offer(kind, stamp, values, now)
+
+        # -------------------------------------------------------------- services
+        def _on_reset(self, request, response):
+            self.runner.request('reset')
+            response.success = True
+            response.message = (f'reset requested at sim time {self.runner.sim_t:.4f} s '
+                                f'(state {self.runner.state}); it takes effect after the '
+                                f'step in progress')
+            return response
+
+        def _on_pause(self, request, response):
+            state = self.runner.state
+            if request.data:
+                self.runner.request('pause')
+                response.message = ('already paused' if state == 'paused' else
+                                    f'pausing at sim time {self.runner.sim_t:.4f} s '
+                                    f'(after the step in progress)')
+            else:
+                self.runner.request('resume')
+                response.message = ('resuming' if state == 'paused' else
+                                    f'not paused (state {state})')
+            response.success = True
+            return response
+
+        # -------------------------------------------------------------- outputs (worker)
+        def _publish(self, pub, msg):
+            try:
+                pub.publish(msg)
+            except Exception:     # noqa: B902
+                if self.context.ok():
+                    raise
+                # SIGINT/SIGTERM shut the context down before the worker stopped: drop it
+
+        def _header(self, stamp_ns):
+            return ros_conv.header(stamp_ns, self.settings['node.frame_id'])
+
+        def publish_scour(self, stamp_ns, sc):
+            depth = float(sc['max_depth'])
+            self._publish(self._pub_scour, Float64(data=depth))
+            msg = PointStamped(header=self._header(stamp_ns))
+            msg.point.x = float(sc['x_at_max'])
+            msg.point.z = depth
+            self._publish(self._pub_scour_st, msg)
+
+        def publish_bed_profile(self, stamp_ns, profile):
+            x, zb, zb0 = profile
+            self._publish(self._pub_bed, ros_conv.bed_profile_cloud(self._header(stamp_ns), x,
+                                                                    zb, zb0))
+
+        def publish_particles(self, stamp_ns, parts):
+            self._publish(self._pub_parts, ros_conv.particles_cloud(
+                self._header(stamp_ns), parts, self.settings['node.particles_decimation']))
+
+        def _on_diagnostics(self):
+            level, message, values = self.runner.report()
+            arr = DiagnosticArray()
+            arr.header = self._header(self.runner.stamp_ns())
+            arr.status = [ros_conv.diagnostic_status(DIAG_NAME, level, message, values,
+                                                     hardware_id=values['case'])]
+            self._publish(self._pub_diag, arr)
+
+        # -------------------------------------------------------------- life cycle
+        def start(self):
+            self._worker.start()
+
+        def stop(self, timeout=30.0):
+            self.runner.stop()
+            if self._worker.is_alive():
+                self._worker.join(timeout)
+
+    return TwinNode
+
+
+# ------------------------------------------------------------------------------ entry points
+def default_params_file():
+    """config/twin_node.yaml of the checkout or the installed share folder, or None."""
+    from .cli import default_config_path
+    return default_config_path('twin_node')
+
+
+def ros_argv(prog, ros_args, params_file=None):
+    """Command line for rclpy.init: ``params_file`` (or, when ``ros_args`` names no
+    --params-file, the default twin config) first, so that the user's files and -p override
+    it."""
+    argv = [prog]
+    if params_file is None and '--params-file' not in ros_args:
+        params_file = default_params_file()
+    if params_file is not None:
+        argv += ['--ros-args', '--params-file', params_file, '--']
+    return argv + list(ros_args)
+
+
+def run(argv, prog='twin_node'):
+    """Start rclpy with ``argv`` (ROS arguments, program name first), run the node until
+    SIGINT/SIGTERM, return an exit code (0 done, 1 failure, 2 bad configuration)."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.utilities import remove_ros_args
+
+    extra = remove_ros_args(argv)[1:]
+    if extra:
+        print(f'{prog}: error: unexpected arguments {extra} (ROS arguments go after '
+              f'--ros-args)', file=sys.stderr)
+        return 2
+    rclpy.init(args=argv)
+    node = None
+    code = 0
+    try:
+        node = make_node_class()()
+        node.start()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ConfigError as e:
+        print(f'{prog}: error: {" ".join(str(e).split())}', file=sys.stderr)
+        code = 2
+    except Exception:     # noqa: B902 (report, then exit 1)
+        traceback.print_exc()
+        code = 1
+    finally:
+        if node is not None:
+            node.stop()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def main(argv=None):
+    """``ros2 run isph_twin twin_node [--ros-args ...]``."""
+    argv = list(sys.argv if argv is None else argv)
+    prog = os.path.basename(argv[0]) if argv else 'twin_node'
+    return run(ros_argv(argv[0] if argv else prog, argv[1:]), prog=prog)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
