@@ -10,7 +10,13 @@ RUN_ENV := NUMBA_CACHE_DIR=$(CURDIR)/.numba_cache \
 	ROS_LOG_DIR=$(CURDIR)/.ros_log \
 	NUMBA_THREADING_LAYER=omp
 
-.PHONY: setup test demo bench lint
+# The main job: the field-scale seawall (config/seawall_overflow_twin.yaml) driven offline by the
+# Kamaishi 2011 tsunami record (bags/kamaishi_2011), for the 30 s of the record in which the sea
+# rises over the 6 m crest (1465-1495 s after the earthquake; peak 8.95 m at 1535 s), recorded
+# as MCAP and Rerun. DEMO_WINDOW= runs the whole 3.2-hour record (not timed; far longer).
+DEMO_WINDOW ?= --bag-start 1465 --duration 30
+
+.PHONY: setup test demo demo-dam-break bench lint
 
 setup:
 	bash scripts/setup_venv.sh
@@ -19,6 +25,11 @@ test: setup
 	$(RUN_ENV) $(PY) -m pytest -q test
 
 demo: setup
+	$(RUN_ENV) $(VENV)/bin/isph-twin run seawall_overflow \
+		--config config/seawall_overflow_twin.yaml --bag bags/kamaishi_2011 $(DEMO_WINDOW) \
+		--mcap out/kamaishi/mcap --rerun out/kamaishi/run.rrd --out out/kamaishi
+
+demo-dam-break: setup
 	$(RUN_ENV) $(VENV)/bin/isph-twin run dam_break --out out/dam_break
 
 bench: setup

@@ -534,9 +534,10 @@ class Bag:
                            f'`ros2 bag convert`)')
         if info.get('compression_mode') == 'message':
             raise BagError(f'{meta}: per-message compression is not supported for MCAP')
-        rel = info.get('relative_file_paths') or [
-            f.get('path') for f in info.get('files') or [] if isinstance(f, dict)]
-        if not rel or not all(isinstance(r, str) for r in rel):
+        rel = info.get('relative_file_paths')
+        if not rel and isinstance(info.get('files'), list):
+            rel = [f.get('path') for f in info['files'] if isinstance(f, dict)]
+        if not isinstance(rel, list) or not rel or not all(isinstance(r, str) for r in rel):
             raise BagError(f'{meta}: relative_file_paths lists no files')
         files = []
         for r in rel:

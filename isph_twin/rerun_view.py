@@ -51,17 +51,19 @@ SERIES = 'series'
 DROPPED = 'logger/dropped_frames'
 
 # particle kinds as in the message field ``kind`` (isph_twin.core.sph: FLUID 0, WALL 1, SAND 2,
-# SUSPENDED 3; 4 rock)
-KIND_NAMES = {0: 'water', 1: 'wall', 2: 'bed_sand', 3: 'suspended_sand', 4: 'rock'}
+# SUSPENDED 3, ROCK 4, INLET 5)
+KIND_NAMES = {0: 'water', 1: 'wall', 2: 'bed_sand', 3: 'suspended_sand', 4: 'rock',
+              5: 'inlet_feed'}
 KIND_COLORS = {                     # RGB
     0: (40, 120, 230),              # water: blue
     1: (150, 150, 150),             # wall: grey
     2: (214, 184, 128),             # bed sand: tan
     3: (214, 110, 30),              # suspended sand: brown-orange
     4: (70, 70, 70),                # rock: dark grey
+    5: (110, 170, 250),             # inlet feed: light blue
 }
 OTHER_KIND_COLOR = (230, 0, 200)
-KIND_DRAW_ORDER = {1: 10.0, 4: 11.0, 2: 20.0, 0: 30.0, 3: 40.0}
+KIND_DRAW_ORDER = {1: 10.0, 4: 11.0, 2: 20.0, 0: 30.0, 5: 31.0, 3: 40.0}
 # kinds that keep their kind colour when colouring by speed or pressure (fixed solids)
 SOLID_KINDS = (1, 4)
 COLOR_BY = ('kind', 'speed', 'pressure')

@@ -1,7 +1,22 @@
 """Run a named case offline: step it to a simulated duration, record a time series, and write
 ``summary.json``, ``series.csv``, ``config.yaml`` and PNG plots into an output folder.
 
-No ROS, MCAP or Rerun here; :func:`run_case` is what ``isph-twin run`` calls.
+No ROS, MCAP or Rerun here; :func:`run_case` is what ``isph-twin run`` calls. Recorders and
+viewers plug in as *sinks* (:mod:`isph_twin.run_outputs` has the MCAP and Rerun ones); the
+driving input of a scour case comes in as a *forcing* (e.g. read from a bag).
+
+A sink is any object with a ``name`` and these methods, each optional; the runner calls them in
+the solver's thread, and an exception in one (``Exception``, not ``KeyboardInterrupt``) is
+counted and reported in the summary (``outputs.<name>.errors``, ``last_error``), never raised:
+after :data:`MAX_SINK_ERRORS` of them the sink is closed and left out for the rest of the run.
+
+- ``begin(case)``: once, after the case is built, before the first step;
+- ``step(case, info, wall_s)``: after every step (``info``: the step's report; ``wall_s``:
+  seconds since the stepping started);
+- ``output(case, row)``: at every recorded output (``row``: the series row just recorded);
+- ``end(case, row, status)``: once, after the last step (the last series row, the run status);
+- ``stats()``: a dict for ``summary['outputs'][name]``;
+- ``close()``: always, last (also after an error or an interrupt); must be idempotent.
 """
 
 import csv
@@ -21,6 +36,7 @@ from . import params
 log = logging.getLogger(__name__)
 
 MAX_WARNING_EXAMPLES = 5     # distinct warning messages kept (and printed) per run
+MAX_SINK_ERRORS = 5          # a sink that failed this often is closed and left out
 
 
 class ConfigError(ValueError):
@@ -58,6 +74,68 @@ class _Warnings:
                 'by_kind': dict(self.kinds), 'first': list(self.first)}
 
 
+class _Sinks:
+    """Calls into the sinks, each guarded: errors are counted, never raised (see the module
+    docstring)."""
+
+    def __init__(self, sinks, echo):
+        self.items = [(s, {'errors': 0, 'last_error': None, 'disabled': False})
+                      for s in sinks or ()]
+        self.echo = echo
+
+    def call(self, method, *args):
+        for sink, rep in self.items:
+            fn = getattr(sink, method, None)
+            if fn is None or rep['disabled']:
+                continue
+            try:
+                fn(*args)
+            except Exception as e:      # noqa: B902 (an output must never stop the run)
+                self._failed(sink, rep, method, e)
+
+    def _failed(self, sink, rep, method, e):
+        rep['errors'] += 1
+        rep['last_error'] = f'{method}: {type(e).__name__}: {e}'
+        name = getattr(sink, 'name', type(sink).__name__)
+        if rep['errors'] == 1:
+            self.echo(f'{name} output failed ({rep["last_error"]}); the run goes on')
+        if rep['errors'] >= MAX_SINK_ERRORS:
+            rep['disabled'] = True
+            self.echo(f'{name} output failed {rep["errors"]} times; left out for the rest of '
+                      f'the run')
+            self._close(sink, rep)
+
+    def _close(self, sink, rep):
+        fn = getattr(sink, 'close', None)
+        if fn is None:
+            return
+        try:
+            fn()
+        except Exception as e:          # noqa: B902
+            rep['errors'] += 1
+            rep['last_error'] = f'close: {type(e).__name__}: {e}'
+
+    def close(self):
+        for sink, rep in self.items:
+            self._close(sink, rep)
+
+    def report(self):
+        out = {}
+        for sink, rep in self.items:
+            name = getattr(sink, 'name', type(sink).__name__)
+            doc = {}
+            fn = getattr(sink, 'stats', None)
+            if fn is not None:
+                try:
+                    doc.update(fn())
+                except Exception as e:  # noqa: B902
+                    rep['errors'] += 1
+                    rep['last_error'] = f'stats: {type(e).__name__}: {e}'
+            doc.update(rep)
+            out[name] = doc
+        return out
+
+
 def _jsonable(v):
     if isinstance(v, dict):
         return {str(k): _jsonable(x) for k, x in v.items()}
@@ -83,7 +161,8 @@ def full_config(cfg):
     return values
 
 
-def run_case(cfg, out_dir=None, duration=None, progress=True, forcing=None):
+def run_case(cfg, out_dir=None, duration=None, progress=True, forcing=None, sinks=(),
+             stop=None):
     """Build ``cfg['case']`` and step it until ``t >= duration`` (default ``cfg['duration']``).
 
     Records ``case.observe(model)`` with t, step, dt, PPE iterations/residual and wall-clock time
@@ -94,8 +173,15 @@ def run_case(cfg, out_dir=None, duration=None, progress=True, forcing=None):
     Raises :class:`ConfigError` for a configuration that cannot be built.
 
     Scour cases (vertical_jet, seawall_overflow) step through the case (inflow, outlet, bed)
-    and also write the bed profile; ``forcing`` (a :class:`isph_twin.twin.Forcing`, e.g. from
-    a bag) then sets their driving input before every step.
+    and also write the bed profile; ``forcing`` (an object with ``kind``, ``apply(case, t)``
+    and ``describe()``, e.g. a :class:`isph_twin.twin.Forcing` read from a bag) then sets their
+    driving input before every step. An input value the case refuses (``ValueError``) is a
+    counted warning; the previous input stays.
+
+    ``sinks``: recorders and viewers (see the module docstring); their reports go into
+    ``summary['outputs']``. ``stop``: a callable polled before every step; a true return
+    value (a reason, e.g. ``'SIGTERM'``) ends the run as ``'interrupted'``, with every output
+    written and closed as after the last step.
     """
     cfg = full_config(cfg)
     if duration is not None:
@@ -103,6 +189,15 @@ def run_case(cfg, out_dir=None, duration=None, progress=True, forcing=None):
     duration = cfg['duration']
     interval = cfg['output_interval']
     started = datetime.datetime.now(datetime.timezone.utc)
+    guarded = _Sinks(sinks, lambda msg: log.warning(msg))
+    try:
+        return _run(cfg, out_dir, duration, interval, started, progress, forcing, guarded,
+                    stop)
+    finally:
+        guarded.close()
+
+
+def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, stop):
 
     if out_dir is not None:
         os.makedirs(out_dir, exist_ok=True)
@@ -123,6 +218,9 @@ def run_case(cfg, out_dir=None, duration=None, progress=True, forcing=None):
     scour = hasattr(case, 'bed')
     if forcing is not None and not scour:
         raise ConfigError(f'case {cfg["case"]!r} takes no input; only the scour cases do')
+    if forcing is not None and forcing.kind != case.forcing_kind:
+        raise ConfigError(f'case {cfg["case"]!r} is driven by {case.forcing_kind}, the forcing '
+                          f'given is {forcing.kind}')
     if n_fluid == 0 and not getattr(case, 'allows_dry', False):
         raise ConfigError(f'case {cfg["case"]!r} with solver.dx = {cfg["solver.dx"]} m has no '
                           'fluid particles (dx too large for the geometry?)')
@@ -137,6 +235,7 @@ def run_case(cfg, out_dir=None, duration=None, progress=True, forcing=None):
             log.warning(msg)
 
     warns = _Warnings(echo)
+    sinks.echo = echo
     series = []
     iters, residuals, dts = [], [], []
     timings = {}
@@ -146,7 +245,17 @@ def run_case(cfg, out_dir=None, duration=None, progress=True, forcing=None):
     first_step_s = None
     t0 = time.perf_counter()
 
+    def apply_forcing():
+        if forcing is None:
+            return
+        try:
+            forcing.apply(case, st.t)
+        except ValueError as e:
+            warns.add([f'input at t = {st.t:.6g} s refused ({e}); the previous input stays'],
+                      st.step, st.t)
+
     def record():
+        apply_forcing()         # the row shows the input that applies from t on
         row = {'t': float(st.t), 'step': int(st.step), 'wall_s': time.perf_counter() - t0}
         row.update(last)
         row['particles_outside'] = model.particles_outside()
@@ -154,17 +263,23 @@ def run_case(cfg, out_dir=None, duration=None, progress=True, forcing=None):
         series.append(row)
         if live is not None:
             live.add(row)
+        sinks.call('output', case, row)
         return row
 
     # series.csv grows while the run goes (rewritten complete at the end)
     live = None if out_dir is None else _LiveCsv(os.path.join(out_dir, 'series.csv'))
     status, message = 'ok', None
+    apply_forcing()
+    sinks.call('begin', case)
     record()
     next_out = st.t + interval
     try:
         while st.t < duration:
-            if forcing is not None:
-                forcing.apply(case, st.t)
+            reason = stop() if stop is not None else None
+            if reason:
+                status, message = 'interrupted', f'stopped by {reason} at t = {st.t:.6g} s'
+                break
+            apply_forcing()
             info = case.step() if scour else model.step()
             if first_step_s is None:
                 first_step_s = time.perf_counter() - t0     # includes numba compilation
@@ -178,6 +293,7 @@ def run_case(cfg, out_dir=None, duration=None, progress=True, forcing=None):
             for k, v in info.timings.items():
                 timings[k] = timings.get(k, 0.0) + v
             warns.add(info.warnings, st.step, st.t)
+            sinks.call('step', case, info, time.perf_counter() - t0)
             if st.t >= next_out - 1e-12 * max(1.0, duration):
                 record()
                 while next_out <= st.t + 1e-12 * max(1.0, duration):
@@ -203,6 +319,8 @@ def run_case(cfg, out_dir=None, duration=None, progress=True, forcing=None):
     st = model.state
     if status == 'ok' and series[-1]['step'] != st.step:
         record()
+    elif status == 'interrupted' and series[-1]['step'] == st.step:
+        pass
     elif status != 'ok':
         # the state may be non-finite after a divergence: record it without observe() failing
         try:
@@ -211,6 +329,7 @@ def run_case(cfg, out_dir=None, duration=None, progress=True, forcing=None):
             pass
     if live is not None:
         live.close()
+    sinks.call('end', case, series[-1], status)
 
     steps = len(iters)
     sim_time = float(st.t)
@@ -251,6 +370,9 @@ def run_case(cfg, out_dir=None, duration=None, progress=True, forcing=None):
         summary['scour'] = scour_summary(case)
         if forcing is not None:
             summary['forcing'] = forcing.describe()
+    sinks.close()
+    if sinks.items:
+        summary['outputs'] = sinks.report()
     summary = _jsonable(summary)
     if out_dir is not None:
         write_outputs(out_dir, summary, series, case)

@@ -53,8 +53,13 @@ def twin_config(cfg):
 
 def _finite(*values):
     for v in values:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ValueError(f'not a finite number: {v!r}')
+        try:
+            ok = not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
+        except OverflowError:           # an int beyond the float range
+            raise ValueError('not a finite number: an integer beyond the float range') \
+                from None
+        if not ok:
+            raise ValueError(f'not a finite number: {v!r}'[:100])
 
 
 class Twin:
@@ -139,7 +144,8 @@ class Twin:
         return np.asarray(x, float), np.asarray(zb, float), np.asarray(zb0, float)
 
     def particles(self):
-        """Copies of the particle arrays: pos (N, 2) [x, z], vel (N, 2), p (N,), kind (N,)."""
+        """Copies of the particle arrays: pos (N, 2) [x, z], vel (N, 2), p (N,), kind (N,)
+        (0 water, 1 wall, 2 bed sand, 3 suspended sand, 4 rock, 5 inlet feed)."""
         st = self.case.state
         return {'pos': st.pos.copy(), 'vel': st.vel.copy(), 'p': st.p.copy(),
                 'kind': st.kind.astype(np.uint8)}
@@ -171,7 +177,8 @@ class Twin:
             'state': copy.deepcopy(c.model.state),
             'inlet': copy.deepcopy(c.inlet),
             'bed': {'exported': c.bed.exported, 'counts': dict(c.bed.counts),
-                    'pick': c.bed.pick.copy()},
+                    'pick': c.bed.pick.copy(),
+                    'ratio': (c.bed.last_ratio, c.bed.max_ratio)},
             'case': {k: v for k, v in vars(c).items() if isinstance(v, self._CASE_SCALARS)},
             'twin': (self.steps, self.idle_steps),
         }
@@ -186,6 +193,7 @@ class Twin:
         c.bed.exported = snap['bed']['exported']
         c.bed.counts = dict(snap['bed']['counts'])
         c.bed.pick = snap['bed']['pick'].copy()
+        c.bed.last_ratio, c.bed.max_ratio = snap['bed']['ratio']
         for k, v in snap['case'].items():
             setattr(c, k, v)
         self.steps, self.idle_steps = snap['twin']

@@ -244,6 +244,25 @@ def _pack(mats):
     return ip, ix, dv, po, eo
 
 
+def _coarse_inverse(A):
+    """Dense (pseudo-)inverse of the coarsest level. Rows without off-diagonal entries
+    (identity rows of walls and of water cut off from the rest, which Ruge-Stueben never
+    coarsens away, so a mostly dry domain leaves thousands of them on the coarsest level) are
+    inverted directly; the pseudo-inverse is taken of the coupled rest only."""
+    A = sp.csr_matrix(A)
+    d = A.diagonal()
+    offdiag = np.diff(A.indptr) - (A.diagonal() != 0)
+    cols = np.bincount(A.indices, minlength=A.shape[0]) - (d != 0)
+    iso = (offdiag == 0) & (cols == 0) & (d != 0)
+    inv = np.zeros(A.shape)
+    k = np.nonzero(iso)[0]
+    inv[k, k] = 1.0 / d[k]
+    rest = np.nonzero(~iso)[0]
+    if rest.size:
+        inv[np.ix_(rest, rest)] = np.linalg.pinv(A[rest][:, rest].toarray())
+    return inv
+
+
 class AMGCG:
     """Setup once (pyamg RS hierarchy), then :meth:`solve` with the current finest matrix."""
 
@@ -258,8 +277,7 @@ class AMGCG:
         self._coarse = [sp.csr_matrix(L.A) for L in lv[1:]]
         self._P = [sp.csr_matrix(L.P) for L in lv[:-1]]
         self._R = [sp.csr_matrix(L.P.T) for L in lv[:-1]]
-        cdense = lv[-1].A.toarray()
-        self.cinv = np.ascontiguousarray(np.linalg.pinv(cdense))
+        self.cinv = np.ascontiguousarray(_coarse_inverse(lv[-1].A))
         self.p_pack = _pack(self._P)
         self.r_pack = _pack(self._R)
         self.c_pack = _pack(self._coarse)

@@ -296,8 +296,9 @@ class SandBed:
         if self.instant:
             go = above
         else:
-            excess = np.where(above, (ut * ut - ubc * ubc) / np.maximum(ubc * ubc, 1e-300),
-                              0.0)
+            # (capped where u_bc -> 0 on slopes near arctan(mu_f): such a grain goes at once)
+            excess = np.where(above, np.minimum((ut * ut - ubc * ubc)
+                                                / np.maximum(ubc * ubc, 1e-300), 1e8), 0.0)
             acc = self.pick[ix, iz] + self.pick_rate * excess ** 1.5 * dt
             self.pick[ix, iz] = acc
             go = acc >= 1.0

@@ -1,0 +1,519 @@
+"""What ``isph-twin run`` adds around :func:`isph_twin.runner.run_case`: the driving input read
+from a bag, an MCAP recording of inputs and outputs, a Rerun recording, and a graceful stop on
+Ctrl-C / SIGTERM. The runner itself stays free of ROS, MCAP and Rerun; these plug into it as a
+forcing and as sinks (see :mod:`isph_twin.runner`).
+
+Forcing from a bag (no DDS): :func:`forcing_from_bag` reads ``/water_level`` and ``/inflow``
+with :func:`isph_twin.bagio.read_forcing` and keeps the topic that drives the case
+(:func:`driving_kind`: ``inflow`` for the vertical jet, ``seawall.forcing`` for the seawall).
+Bag time is measured from the bag's first forcing sample (``t0_ns``); model time t is bag time
+``start + t``. A bag without the driving topic gives a warning and a :class:`NoForcing` (the
+case keeps the constant input of its configuration), which the summary records as well.
+
+MCAP (:class:`McapSink`): a rosbag2 (Jazzy) bag folder written with
+:func:`isph_twin.record.from_params`, the run configuration in its Metadata record
+``isph_twin_config``, the run's provenance in ``isph_twin_run`` and the driving bag's own
+``isph_twin_bag`` record as ``isph_twin_source_bag``. At every output interval, stamped and
+logged at the simulated time (so the file does not depend on the wall clock, apart from the
+real-time factor in the diagnostics), the node's topics:
+
+- ``/water_level`` (geometry_msgs/PointStamped, point.z) or ``/inflow``
+  (geometry_msgs/TwistStamped, twist.linear): the driving input applied, as the node takes it;
+- ``/scour_depth`` (std_msgs/Float64) and ``/scour_depth_stamped`` (geometry_msgs/PointStamped,
+  point.x = x of the deepest point, point.z = the maximum depth);
+- ``/bed_profile`` and ``/particles`` (sensor_msgs/PointCloud2, :mod:`isph_twin.ros_conv`);
+  skipped at an output when nothing has moved since the last cloud (idle model: the clouds
+  would be identical);
+- ``/diagnostics`` (diagnostic_msgs/DiagnosticArray; state, sim_time, step, particles,
+  real_time_factor over the output interval, ppe_iterations, ppe_residual, ...), and a last
+  one with the final state;
+- ``/geometry`` (visualization_msgs/MarkerArray, LINE_STRIP per outline, once at t = 0).
+
+Scour topics and clouds are latched (reliable, transient local, depth 1), as the node offers
+them; inputs and diagnostics reliable, volatile, depth 10.
+
+Rerun (:class:`RerunSink`): a :class:`isph_twin.rerun_view.RerunLogger` from the ``rerun.*``
+parameters; the outlines once (static), then a frame offered after every step (the logger
+throttles itself to ``rerun.fps`` per simulated second) with the scalars scour_depth, the drive
+(water_level or inflow), real_time_factor and ppe_iterations.
+"""
+
+import collections
+import math
+import os
+import signal
+import sys
+import threading
+
+import numpy as np
+
+from .twin import Forcing
+
+DIAG_NAME = 'isph_twin: twin'          # the node's diagnostics name
+TOPIC_OF = {'water_level': '/water_level', 'inflow': '/inflow'}
+BAG_RECORD = 'isph_twin_bag'             # provenance record of this project's storm bags
+SOURCE_RECORD = 'isph_twin_source_bag'
+RUN_RECORD = 'isph_twin_run'
+LEVELS = {'running': 'OK', 'ok': 'OK', 'interrupted': 'WARN', 'diverged': 'ERROR',
+          'failed': 'ERROR'}
+
+
+def driving_kind(cfg):
+    """'inflow' or 'water_level' for a scour case configuration, else None."""
+    if cfg.get('case') == 'vertical_jet':
+        return 'inflow'
+    if cfg.get('case') == 'seawall_overflow':
+        return cfg.get('seawall.forcing', 'water_level')
+    return None
+
+
+# ------------------------------------------------------------------------------------ forcing
+def _bag_description(bag, kind, start, t0_ns, metadata):
+    prov = dict(metadata.get(BAG_RECORD, {}))
+    return {
+        'bag': os.fspath(bag),
+        'topic': None,
+        'bag_start': float(start),
+        't0_ns': int(t0_ns),
+        'model_t0_ns': int(t0_ns) + int(round(start * 1e9)),
+        'scale': prov.get('scale'),
+        'datum': prov.get('datum'),
+        'transfer': prov.get('transfer'),
+        'time_origin': prov.get('time_origin'),
+        'bag_metadata': {k: dict(v) for k, v in metadata.items()},
+    }
+
+
+class BagForcing(Forcing):
+    """A :class:`isph_twin.twin.Forcing` read from a bag; ``describe()`` adds where from."""
+
+    def __init__(self, kind, times, values, info):
+        super().__init__(kind, times, values, source=info['bag'])
+        self.info = info
+
+    def describe(self):
+        doc = super().describe()
+        doc.update(self.info)
+        return doc
+
+
+class NoForcing:
+    """The bag has no samples of the input that drives the case: the case keeps the constant
+    input of its configuration. Satisfies the forcing protocol of ``run_case``."""
+
+    def __init__(self, kind, info):
+        self.kind = kind
+        self.info = info
+
+    def apply(self, case, t):
+        pass
+
+    def describe(self):
+        return dict(self.info, kind=self.kind, samples=0)
+
+
+def forcing_from_bag(path, kind, start=0.0, warn=None):
+    """(forcing, end): the ``kind`` samples of bag ``path`` shifted so that model time 0 is
+    ``start`` seconds after the bag's first forcing sample, and ``end``, the model time where
+    the record of that topic ends (None when the bag lacks it: the forcing is then a
+    :class:`NoForcing` and ``warn`` is called with the reason).
+
+    The samples from the last one at or before ``start`` to the end of the record are kept (a
+    run overshoots its duration by up to a step, so the end is not cut). BagError
+    (isph_twin.bagio) for a bag that cannot be read; ValueError for a start at or past the end
+    of the record.
+    """
+    from .bagio import read_forcing
+    if kind not in TOPIC_OF:
+        raise ValueError(f'unknown forcing kind {kind!r}')
+    if not (math.isfinite(start) and start >= 0.0):
+        raise ValueError(f'the bag start must be a finite time >= 0 s, got {start!r}')
+    f = read_forcing(path, warn=warn)
+    info = _bag_description(path, kind, start, f.t0_ns, f.metadata)
+    if kind == 'water_level':
+        t, v = f.water_level_t, f.water_level
+    else:
+        t, v = f.inflow_t, f.inflow
+    if len(t) == 0:
+        other = 'inflow' if kind == 'water_level' else 'water_level'
+        info['missing_topic'] = TOPIC_OF[kind]
+        info['other_topic'] = TOPIC_OF[other]
+        msg = (f'{os.fspath(path)} has no {TOPIC_OF[kind]} samples, which drive this case '
+               f'({kind}); it has {TOPIC_OF[other]} only. The run keeps the constant input of '
+               f'its configuration')
+        if warn is not None:
+            warn(msg)
+        info['warning'] = msg
+        return NoForcing(kind, info), None
+    end = float(t[-1]) - start
+    if end <= 0.0:
+        raise ValueError(f'--bag-start {start:g} s is at or past the end of {TOPIC_OF[kind]} in '
+                         f'{os.fspath(path)} ({float(t[-1]):g} s after its first sample)')
+    lo = max(0, int(np.searchsorted(t, start, side='right')) - 1)
+    info['topic'] = TOPIC_OF[kind]
+    info['record_samples'] = int(t.size)
+    info['record_end'] = float(t[-1])
+    info['frame_ids'] = sorted(f.frame_ids)
+    return BagForcing(kind, t[lo:] - start, v[lo:], info), end
+
+
+# ------------------------------------------------------------------------------------ helpers
+def _particles(case):
+    st = case.model.state
+    return {'pos': st.pos, 'vel': st.vel, 'p': st.p, 'kind': st.kind.astype(np.uint8)}
+
+
+def _drive(case):
+    """(name, value) of the driving input now, or None for a case without one."""
+    kind = getattr(case, 'forcing_kind', None)
+    if kind is None or not hasattr(case, 'drive_value'):
+        return None
+    return kind, float(case.drive_value())
+
+
+def _inflow_vector(case, value):
+    """The inflow velocity as the node takes it: the jet points down, the crest inflow
+    runs landward (+x)."""
+    if case.name == 'vertical_jet':
+        return 0.0, 0.0, 0.0 - value
+    return value, 0.0, 0.0
+
+
+def _geometry(case):
+    lines = getattr(case, 'geometry_lines', None)
+    if lines:
+        return [(str(n), np.asarray(g, float)) for n, g in lines]
+    fn = getattr(case, 'geometry', None)
+    if fn is None:
+        return []
+    return [(f'part_{i}', np.asarray(g, float)) for i, g in enumerate(fn())]
+
+
+def scene_bounds(case):
+    """(x0, x1, z0, z1) around the outlines (with room above for the water), or None."""
+    geo = _geometry(case)
+    if not geo:
+        return None
+    pts = np.concatenate([g for _, g in geo])
+    x0, z0 = pts.min(axis=0)
+    x1, z1 = pts.max(axis=0)
+    span = max(x1 - x0, z1 - z0, 1e-6)
+    m = 0.03 * span
+    return (float(x0 - m), float(x1 + m), float(z0 - m), float(z1 + 0.15 * span))
+
+
+class _Rate:
+    """Real-time factor over the last output interval (cumulative before the first one)."""
+
+    def __init__(self):
+        self.prev = None
+        self.value = float('nan')
+
+    def output(self, t, wall):
+        if self.prev is not None and wall > self.prev[1]:
+            self.value = (t - self.prev[0]) / (wall - self.prev[1])
+        self.prev = (t, wall)
+
+    def now(self, t, wall):
+        if math.isfinite(self.value):
+            return self.value
+        return t / wall if wall > 0 and t > 0 else float('nan')
+
+
+# ------------------------------------------------------------------------------------ MCAP
+class McapSink:
+    """Records inputs and outputs into a rosbag2 MCAP bag folder ``out_dir`` (see the module
+    docstring). A bag already there (``metadata.yaml`` and ``<name>_N.mcap``, nothing else) is
+    replaced, as the other outputs of a run are. RecordError (isph_twin.record) at once for a
+    folder that cannot be used."""
+
+    name = 'mcap'
+
+    def __init__(self, cfg, out_dir, run_info=None, source_metadata=None):
+        from .record import from_params
+        meta = {}
+        if run_info:
+            meta[RUN_RECORD] = {str(k): _text(v) for k, v in run_info.items()}
+        if source_metadata:
+            meta[SOURCE_RECORD] = {str(k): str(v) for k, v in source_metadata.items()}
+        self.cfg = dict(cfg)
+        self.frame_id = cfg.get('node.frame_id', 'isph_twin')
+        self.rec = from_params(cfg, out_dir=out_dir, metadata=meta, overwrite=True)
+        self.rate = _Rate()
+        self.moved = True               # nothing recorded yet
+        self.steps = 0
+        self.idle_steps = 0
+        self.info = None
+        self.kind = None
+        self.scour = False
+        self.clouds_skipped = 0
+        self._closed = False
+
+    def begin(self, case):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PointStamped
+        from geometry_msgs.msg import TwistStamped
+        from rclpy.qos import DurabilityPolicy
+        from rclpy.qos import HistoryPolicy
+        from rclpy.qos import QoSProfile
+        from rclpy.qos import ReliabilityPolicy
+        from sensor_msgs.msg import PointCloud2
+        from std_msgs.msg import Float64
+        from visualization_msgs.msg import MarkerArray
+        latched = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.scour = hasattr(case, 'bed')
+        self.kind = getattr(case, 'forcing_kind', None) if self.scour else None
+        if self.kind == 'water_level':
+            self.rec.add_topic('/water_level', PointStamped, 10)
+        elif self.kind == 'inflow':
+            self.rec.add_topic('/inflow', TwistStamped, 10)
+        if self.scour:
+            self.rec.add_topic('/scour_depth', Float64, latched)
+            self.rec.add_topic('/scour_depth_stamped', PointStamped, latched)
+            self.rec.add_topic('/bed_profile', PointCloud2, latched)
+        self.rec.add_topic('/particles', PointCloud2, latched)
+        self.rec.add_topic('/diagnostics', DiagnosticArray, 10)
+        geo = _geometry(case)
+        if geo:
+            self.rec.add_topic('/geometry', MarkerArray, latched)
+            self.rec.write('/geometry', self._markers(geo, float(case.model.state.t)),
+                           _ns(case.model.state.t))
+
+    def _markers(self, geo, t):
+        from geometry_msgs.msg import Point
+        from visualization_msgs.msg import Marker
+        from visualization_msgs.msg import MarkerArray
+
+        from . import ros_conv
+        out = MarkerArray()
+        for i, (name, line) in enumerate(geo):
+            m = Marker(header=ros_conv.header(_ns(t), self.frame_id), ns=name, id=i,
+                       type=Marker.LINE_STRIP, action=Marker.ADD)
+            m.pose.orientation.w = 1.0
+            m.scale.x = 0.02 * max(float(np.ptp(line[:, 0])), float(np.ptp(line[:, 1])), 1e-3)
+            m.color.r = m.color.g = m.color.b = 0.3
+            m.color.a = 1.0
+            m.points = [Point(x=float(x), y=0.0, z=float(z)) for x, z in line]
+            out.markers.append(m)
+        return out
+
+    def step(self, case, info, wall_s):
+        self.steps += 1
+        if getattr(info, 'idle', False):
+            self.idle_steps += 1
+        else:
+            self.moved = True
+        self.info = info
+
+    def output(self, case, row):
+        from geometry_msgs.msg import PointStamped
+        from geometry_msgs.msg import TwistStamped
+        from std_msgs.msg import Float64
+
+        from . import ros_conv
+        t = float(row['t'])
+        ns = _ns(t)
+        self.rate.output(t, float(row['wall_s']))
+        hdr = ros_conv.header(ns, self.frame_id)
+        if self.kind == 'water_level':
+            self.rec.write('/water_level',
+                           PointStamped(header=hdr, point=_point(z=row['drive'])), ns)
+        elif self.kind == 'inflow':
+            msg = TwistStamped(header=hdr)
+            vx, vy, vz = _inflow_vector(case, float(row['drive']))
+            msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z = vx, vy, vz
+            self.rec.write('/inflow', msg, ns)
+        if self.scour:
+            depth = float(row['max_depth'])
+            self.rec.write('/scour_depth', Float64(data=depth), ns)
+            self.rec.write('/scour_depth_stamped',
+                           PointStamped(header=hdr, point=_point(x=row['x_at_max'], z=depth)),
+                           ns)
+        if self.moved:
+            if self.scour:
+                self.rec.write('/bed_profile', ros_conv.bed_profile_cloud(
+                    hdr, *case.bed.profile()), ns)
+            self.rec.write('/particles', ros_conv.particles_cloud(hdr, _particles(case)), ns)
+            self.moved = False
+        else:
+            self.clouds_skipped += 1
+        self._diagnostics(case, row, 'running', hdr, ns)
+
+    def end(self, case, row, status):
+        from . import ros_conv
+        ns = _ns(row['t'])
+        self._diagnostics(case, row, status, ros_conv.header(ns, self.frame_id), ns)
+
+    def _diagnostics(self, case, row, state, hdr, ns):
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        from . import ros_conv
+        t = float(row['t'])
+        values = collections.OrderedDict([
+            ('state', state),
+            ('case', case.name),
+            ('forcing_kind', self.kind or ''),
+            ('sim_time', t),
+            ('step', int(row['step'])),
+            ('real_time_factor', self.rate.now(t, float(row['wall_s']))),
+            ('particles', int(case.model.state.n)),
+            ('steps', self.steps),
+            ('idle_steps', self.idle_steps),
+            ('dt', _num(row.get('dt'))),
+            ('ppe_iterations', _num(row.get('ppe_iterations'))),
+            ('ppe_residual', _num(row.get('ppe_residual'))),
+        ])
+        if self.scour:
+            values['max_scour_depth'] = float(row['max_depth'])
+            values['x_at_max_depth'] = float(row['x_at_max'])
+        if self.kind is not None:
+            values['forcing'] = float(row['drive'])
+        level = LEVELS.get(state, 'WARN')
+        arr = DiagnosticArray(header=hdr)
+        arr.status = [ros_conv.diagnostic_status(DIAG_NAME, level, state, values,
+                                                 hardware_id=case.name)]
+        self.rec.write('/diagnostics', arr, ns)
+
+    def stats(self):
+        files = [f.path for f in self.rec.files]
+        return {'dir': self.rec.bag_dir, 'files': files,
+                'bytes': sum(os.path.getsize(p) for p in files if os.path.isfile(p)),
+                'messages': sum(t.count for t in self.rec.topics.values()),
+                'topics': {t.name: {'type': t.type, 'messages': t.count}
+                           for t in self.rec.topics.values()},
+                'clouds_skipped_idle': self.clouds_skipped}
+
+    def close(self):
+        if not self._closed:
+            self._closed = True
+            self.rec.close()
+
+
+def _ns(t):
+    return int(round(float(t) * 1e9))
+
+
+def _point(x=0.0, y=0.0, z=0.0):
+    from geometry_msgs.msg import Point
+    return Point(x=float(x), y=float(y), z=float(z))
+
+
+def _num(v):
+    if v is None:
+        return float('nan')
+    return v if isinstance(v, int) else float(v)
+
+
+def _text(v):
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+# ------------------------------------------------------------------------------------ Rerun
+class RerunSink:
+    """Logs the run with :class:`isph_twin.rerun_view.RerunLogger` (``rerun.*`` parameters;
+    ``path`` / ``connect`` override ``rerun.file`` / ``rerun.connect``). The file and the URL
+    are checked at once (ValueError, OSError); the logger opens at ``begin``."""
+
+    name = 'rerun'
+
+    def __init__(self, cfg, path=None, connect=None):
+        self.cfg = dict(cfg)
+        self.path = path or cfg.get('rerun.file') or None
+        self.connect = connect or cfg.get('rerun.connect') or None
+        if self.path is None and self.connect is None:
+            raise ValueError('no Rerun file or viewer given')
+        if self.connect is not None:
+            from .rerun_view import check_url
+            self.connect = check_url(self.connect, cfg.get('rerun.allow_remote', False))
+        if self.path is not None:
+            with open(self.path, 'wb'):
+                pass
+        self.lg = None
+        self.rate = _Rate()
+        self._closed = False
+
+    def begin(self, case):
+        from .rerun_view import logger_from_config
+        self.lg = logger_from_config(self.cfg, path=self.path, connect=self.connect,
+                                     bounds=scene_bounds(case), dx=float(case.model.dx))
+        geo = _geometry(case)
+        if geo:
+            self.lg.log_static([g for _, g in geo], names=[n for n, _ in geo])
+        self._frame(case, None, 0.0)
+
+    def step(self, case, info, wall_s):
+        self._frame(case, info, wall_s)
+
+    def output(self, case, row):
+        self.rate.output(float(row['t']), float(row['wall_s']))
+
+    def _frame(self, case, info, wall_s):
+        st = case.model.state
+        t = float(st.t)
+        scalars = {'real_time_factor': self.rate.now(t, wall_s) if info is not None else
+                   float('nan')}
+        if info is not None:
+            scalars['ppe_iterations'] = int(getattr(info, 'ppe_iterations', 0))
+        bed = None
+        if hasattr(case, 'bed'):
+            scalars['scour_depth'] = float(case.bed.scour()['max_depth'])
+            bed = case.bed.profile
+        drive = _drive(case)
+        if drive is not None:
+            scalars[drive[0]] = drive[1]
+        scalars = {k: v for k, v in scalars.items() if math.isfinite(v)}
+        self.lg.log_frame(t, int(st.step), lambda: _particles(case), bed=bed, scalars=scalars)
+
+    def stats(self):
+        doc = {'file': self.path, 'connect': self.connect}
+        if self.lg is not None:
+            doc.update(self.lg.stats())
+            if self.lg.last_error:
+                doc['logger_error'] = str(self.lg.last_error)
+        return doc
+
+    def close(self):
+        if not self._closed:
+            self._closed = True
+            if self.lg is not None:
+                self.lg.close()
+
+
+# ------------------------------------------------------------------------------------ signals
+class StopOnSignal:
+    """Context manager: the first SIGINT or SIGTERM asks the run to stop after the current step
+    (``stop()`` then returns the signal's name, for ``run_case(stop=...)``); a second one
+    raises KeyboardInterrupt at once. Handlers are installed only in the main thread and
+    restored on exit."""
+
+    def __init__(self, signals=(signal.SIGINT, signal.SIGTERM), echo=None):
+        self.signals = tuple(signals)
+        self.reason = None
+        self._old = {}
+        self._echo = echo or (lambda msg: print(msg, file=sys.stderr, flush=True))
+
+    def __call__(self):
+        return self.reason
+
+    def _handler(self, signum, frame):
+        if self.reason is not None:
+            raise KeyboardInterrupt
+        self.reason = signal.Signals(signum).name
+        self._echo(f'{self.reason}: stopping after the current step and closing the outputs '
+                   f'(send it again to abort)')
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for s in self.signals:
+                self._old[s] = signal.signal(s, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        for s, h in self._old.items():
+            signal.signal(s, h)
+        self._old = {}
+        return False
