@@ -8,7 +8,8 @@ PY := $(VENV)/bin/python
 RUN_ENV := NUMBA_CACHE_DIR=$(CURDIR)/.numba_cache \
 	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST \
 	ROS_LOG_DIR=$(CURDIR)/.ros_log \
-	NUMBA_THREADING_LAYER=omp
+	NUMBA_THREADING_LAYER=omp \
+	OPENBLAS_NUM_THREADS=1
 
 # The main job: the field-scale seawall (config/seawall_overflow_twin.yaml) driven offline by the
 # Kamaishi 2011 tsunami record (bags/kamaishi_2011), for the 30 s of the record in which the sea
@@ -16,7 +17,12 @@ RUN_ENV := NUMBA_CACHE_DIR=$(CURDIR)/.numba_cache \
 # as MCAP and Rerun. DEMO_WINDOW= runs the whole 3.2-hour record (not timed; far longer).
 DEMO_WINDOW ?= --bag-start 1465 --duration 30
 
-.PHONY: setup test demo demo-dam-break bench lint
+# The main job through the ROS 2 node: isph-twin node (seawall twin, input-stamp pacing,
+# ROS_DOMAIN_ID 61 on localhost) fed by isph-twin replay of bags/kamaishi_2011 from 1465 s for
+# 20 s of bag time; leaves out/main_job/{summary.json, mcap/, run.rrd, checkpoints/, *.log}.
+MAIN_JOB_WINDOW ?= --start 1465 --duration 20
+
+.PHONY: setup test demo demo-dam-break bench lint main-job
 
 setup:
 	bash scripts/setup_venv.sh
@@ -31,6 +37,9 @@ demo: setup
 
 demo-dam-break: setup
 	$(RUN_ENV) $(VENV)/bin/isph-twin run dam_break --out out/dam_break
+
+main-job: setup
+	$(RUN_ENV) $(PY) scripts/main_job.py --out out/main_job $(MAIN_JOB_WINDOW)
 
 bench: setup
 	$(RUN_ENV) $(VENV)/bin/isph-twin bench --json

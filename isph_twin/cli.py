@@ -147,6 +147,12 @@ def cmd_run(args):
             cfg['duration'] = params.PARAMS['duration'].validate(args.duration)
         except ValueError as e:
             raise UserError(f'--duration: {e}') from None
+    if args.checkpoint_dir is not None:
+        cfg['checkpoint.dir'] = args.checkpoint_dir
+    if args.resume is not None:
+        if not os.path.exists(args.resume):
+            raise UserError(f'--resume: {args.resume} does not exist')
+        cfg['checkpoint.resume'] = args.resume
     forcing = _run_forcing(args, cfg)
     out_dir = args.out if args.out is not None else os.path.join('out', case)
     try:
@@ -457,14 +463,52 @@ def cmd_replay(args):
     return EXIT_INTERRUPTED if stopped else EXIT_OK
 
 
+def _ros_string(name, value):
+    """``-p NAME:='VALUE'``: quoted so that ROS reads the value as a string (a path such as
+    ``1`` or ``true`` would otherwise become a number or a bool)."""
+    return ['-p', f"{name}:='" + str(value).replace("'", "''") + "'"]
+
+
+NODE_OPTIONS = (('mcap', 'record.dir'), ('rerun', 'rerun.file'),
+                ('rerun_connect', 'rerun.connect'), ('resume', 'checkpoint.resume'),
+                ('checkpoint_dir', 'checkpoint.dir'))
+
+
+def node_ros_args(args):
+    """The ROS arguments of ``isph-twin node``: the user's --ros-args, then a -p for each of
+    --mcap, --rerun, --rerun-connect, --resume, --checkpoint-dir (so that these win)."""
+    items = list(args.ros_args) if args.ros_args is not None else []
+    for opt, name in NODE_OPTIONS:
+        value = getattr(args, opt, None)
+        if value is not None:
+            items += _ros_string(name, value)
+    return ['--ros-args', *items] if items else []
+
+
 def cmd_node(args):
     from .node import ros_argv
     from .node import run
     if args.config is not None and not os.path.isfile(args.config):
         raise UserError(f'config file not found: {args.config}')
-    return run(ros_argv(f'{PROG} node', ['--ros-args', *args.ros_args]
-                        if args.ros_args is not None else [], args.config),
+    if args.resume is not None and not os.path.exists(args.resume):
+        raise UserError(f'--resume: {args.resume} does not exist')
+    return run(ros_argv(f'{PROG} node', node_ros_args(args), args.config),
                prog=f'{PROG} node')
+
+
+def cmd_recover(args):
+    from .bagio import BagError
+    from .record import RecordError
+    from .recover import recover
+    try:
+        rep = recover(args.src, args.out, args.name, compression=args.compression,
+                      overwrite=args.overwrite, warn=_warn_line)
+    except (BagError, RecordError) as e:
+        raise UserError(str(e)) from None
+    except OSError as e:
+        raise UserError(f'cannot recover {args.src}: {e}') from None
+    print(json.dumps({k: rep[k] for k in ('path', 'messages', 'topics', 'listed_messages')}))
+    return EXIT_OK
 
 
 # ---------------------------------------------------------------------------------- parser
@@ -506,6 +550,12 @@ def build_parser():
     p.add_argument('--set', action='append', metavar='NAME=VALUE',
                    help='override one parameter (repeatable), e.g. --set solver.dx=0.005; '
                    'VALUE is read as YAML')
+    p.add_argument('--checkpoint-dir', metavar='DIR',
+                   help='scour cases: periodic checkpoints (checkpoint.every, wall time) and '
+                   'one at the end into DIR')
+    p.add_argument('--resume', metavar='CKPT|DIR',
+                   help='scour cases: start from this checkpoint (or the newest in DIR) and '
+                   'run on to the duration (give the same --bag and --bag-start)')
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
     p.set_defaults(func=cmd_run)
 
@@ -599,10 +649,34 @@ def build_parser():
                        'settings). Exit code 0 when stopped, 2 on bad parameters, 1 on failure.')
     p.add_argument('--config', metavar='FILE',
                    help='ros__parameters YAML file loaded first (lowest precedence)')
+    p.add_argument('--mcap', metavar='DIR',
+                   help='record the inputs as received and the outputs as published '
+                   '(diagnostics included) as a rosbag2 MCAP bag in DIR (record.dir; DIR must '
+                   'not hold a bag yet)')
+    p.add_argument('--rerun', metavar='FILE.rrd', help='write a Rerun recording (rerun.file)')
+    p.add_argument('--rerun-connect', metavar='URL',
+                   help='stream to a running Rerun viewer (rerun.connect)')
+    p.add_argument('--checkpoint-dir', metavar='DIR',
+                   help='periodic checkpoints (checkpoint.every) and one at shutdown into DIR '
+                   '(checkpoint.dir)')
+    p.add_argument('--resume', metavar='CKPT|DIR',
+                   help='start from this checkpoint, or the newest in DIR (checkpoint.resume)')
     p.add_argument('--ros-args', dest='ros_args', nargs=argparse.REMAINDER, metavar='ARG',
                    help='ROS arguments, e.g. --ros-args -p node.pacing:=free -r '
-                   '__ns:=/twin --params-file FILE')
+                   '__ns:=/twin --params-file FILE (last: it takes the rest of the line)')
     p.set_defaults(func=cmd_node)
+
+    p = sub.add_parser('recover', help='rewrite a bag cut short into a complete MCAP bag',
+                       description='Read the readable part of SRC (a bag folder or .mcap '
+                       'whose recorder was killed) and write it as a complete rosbag2 MCAP bag '
+                       'OUT/NAME (summary, footer, true metadata.yaml counts). Exit code 2 '
+                       'when nothing is readable or the destination is refused.')
+    p.add_argument('src', metavar='SRC', help='bag folder or .mcap file')
+    p.add_argument('out', metavar='OUT', help='folder to create the recovered bag in')
+    p.add_argument('--name', default=None, help='bag folder name (default SRC_recovered)')
+    p.add_argument('--compression', default='zstd', choices=('zstd', 'lz4', 'none'))
+    p.add_argument('--overwrite', action='store_true', help='replace a bag already there')
+    p.set_defaults(func=cmd_recover)
     return parser
 
 

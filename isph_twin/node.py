@@ -36,12 +36,33 @@ goes into a bounded drop-oldest inbox; a worker thread owns the Twin, drains the
 steps (the Twin's own range check, then the forcing series), steps, and publishes at the
 configured wall-clock rates. When the solver is slower than the input clock the lag grows,
 diagnostics turn WARN, and the model catches up when the flow allows (idle steps are cheap).
-A diverged model (``SimulationDiverged``) stops, diagnostics report ERROR, the last good outputs
-stay latched; ``~/reset`` starts it again. ``~/reset`` and ``~/pause`` answer at once; the
-worker applies them between steps (after the step in progress). A reset returns the model to
-its initial state, publishes it, and makes model time 0 the current input time (the newest
-sample is held until the next); a pause survives a reset; on resume the paused time is not
-caught up (the origin moves by the pause).
+Faults. With ``supervisor.enabled`` (default) the worker steps through
+:class:`isph_twin.supervisor.Supervisor`: a bad step (non-finite state, particles out of bounds,
+PPE not converged, CFL violation, any exception) is rolled back to the last good snapshot and
+retried with a reduced time step (diagnostics WARN, "recovering", while the step is reduced);
+after ``supervisor.max_retries`` failed retries in a row the model stops (state ``error``,
+diagnostics ERROR), the last good state is published again and stays latched, and ``~/reset``
+starts it again. The supervisor's counters are in the diagnostics as ``supervisor.*``. Without
+the supervisor a diverged model (``SimulationDiverged``) stops the same way (state
+``diverged``).
+
+Checkpoints and outputs (all read-only parameters). ``checkpoint.dir``: the worker writes a
+checkpoint every ``checkpoint.every`` wall-clock seconds while the supervisor is OK, and one at
+shutdown; ``checkpoint.resume`` (a file, or a folder: its newest) starts from one: model time
+t_ckpt is then the first driving stamp, and ``~/reset`` still goes to the initial state.
+``record.dir``: an MCAP bag of every input as received (log time: receive time) and every
+output as published, diagnostics included (log time: publish time; :class:`NodeRecording`).
+``rerun.file`` / ``rerun.connect``: frames from the worker through
+:class:`isph_twin.run_outputs.RerunSink` (never blocks; drops frames when behind). An output
+that fails is counted (diagnostics ``mcap.errors``, ``rerun.errors``) and closed after 5
+failures; it never stops the node. SIGINT/SIGTERM (:class:`isph_twin.shutdown.GracefulExit` in
+the main thread) end the spin loop; the worker finishes its step and writes its checkpoint,
+then the MCAP (summary, footer, metadata.yaml) and the .rrd are closed.
+
+``~/reset`` and ``~/pause`` answer at once; the worker applies them between steps (after the
+step in progress). A reset returns the model to its initial state, publishes it, and makes
+model time 0 the current input time (the newest sample is held until the next); a pause
+survives a reset; on resume the paused time is not caught up (the origin moves by the pause).
 """
 
 import collections
@@ -240,10 +261,15 @@ class Runner:
     logger with info/warning/error. Thread use: :meth:`offer`, :meth:`reject`, :meth:`request`
     and :meth:`report` from the executor; :meth:`run` on the worker."""
 
-    def __init__(self, twin, settings, clock_ns, sink, log, monotonic=time.monotonic):
+    def __init__(self, twin, settings, clock_ns, sink, log, monotonic=time.monotonic,
+                 supervisor=None, checkpointer=None, outputs=None, checkpoint_on_exit=True):
         from .core.solver import SimulationDiverged
         self._diverged_exc = SimulationDiverged
         self.tw = twin
+        self.sup = supervisor
+        self.ck = checkpointer
+        self.ck_on_exit = bool(checkpoint_on_exit)
+        self.outputs = outputs
         self.kind = twin.forcing_kind
         if self.kind not in INPUT_KINDS:
             raise ValueError(f'Twin.forcing_kind must be one of {INPUT_KINDS}, got '
@@ -279,6 +305,7 @@ class Runner:
         self.ppe_residual = float('nan')
         self.n_particles = len(twin.particles()['kind'])
         self.max_depth = float('nan')
+        self.accepted = 0
         self.rejected = 0
         self.rejected_by = collections.Counter()
         self.last_rejection = ''
@@ -292,11 +319,13 @@ class Runner:
         self._warned_unused = False
         self._prev_report = None
         self._rejected_at_report = 0
+        self._t_run = monotonic()
 
     # ------------------------------------------------------------------ executor side
     def offer(self, kind, stamp_ns, values, recv_ns):
         """Queue a sample that passed the gate (never blocks; the oldest drops when full)."""
         with self._lock:
+            self.accepted += 1
             if len(self._inbox) == self._inbox.maxlen:
                 self.dropped += 1
             self._inbox.append((kind, int(stamp_ns), tuple(values), int(recv_ns)))
@@ -357,11 +386,16 @@ class Runner:
             lag = (newest - t0) / NS_PER_S - sim_t
             lag_clock = (input_clock_ns(newest, recv, now_ns) - t0) / NS_PER_S - sim_t
             age = max(0, now_ns - recv) / NS_PER_S
+        sup = self.sup.diagnostics() if self.sup is not None else None
         level, notes = 'OK', []
-        if state in ('diverged', 'failed'):
+        if state in ('diverged', 'failed', 'error'):
             level = 'ERROR'
             notes.append(error)
         elif state == 'running':
+            if sup is not None and sup['state'] == 'RECOVERING':
+                level = 'WARN'
+                notes.append(f'recovering (time step x {sup["dt_scale"]:.3g} after '
+                             f'{sup["faults"]} fault(s), last: {sup["last_fault"]})')
             behind = lag_clock if s['node.pacing'] == 'realtime' else lag
             if behind > s['node.lag_warn']:
                 level = 'WARN'
@@ -401,6 +435,7 @@ class Runner:
             ('rejected_inputs', rejected),
             ('rejected_by', ' '.join(f'{k}={v}' for k, v in sorted(by.items()))),
             ('last_rejection', last_rej),
+            ('accepted_inputs', self.accepted),
             ('dropped_inputs', self.dropped),
             ('outputs_published', ' '.join(f'{k}={v}' for k, v in
                                            sorted(self.published.items()))),
@@ -410,6 +445,21 @@ class Runner:
         ])
         for kind, (stamp, vals) in sorted(recorded.items()):
             values[f'recorded_{kind}'] = _values_text(vals)
+        if sup is not None:
+            values['supervisor'] = sup['state']
+            for k, v in sup.items():
+                values[f'supervisor.{k}'] = '' if v is None else v
+        if self.ck is not None:
+            values['checkpoint.dir'] = self.ck.dir
+            values['checkpoint.saved'] = self.ck.saved
+            values['checkpoint.last_path'] = self.ck.last_path or ''
+            values['checkpoint.errors'] = self.ck.errors
+            values['checkpoint.last_error'] = self.ck.last_error or ''
+        if self.outputs is not None:
+            for name, rep in self.outputs.report().items():
+                for k in ('messages', 'logged', 'dropped', 'errors', 'last_error'):
+                    if k in rep:
+                        values[f'{name}.{k}'] = '' if rep[k] is None else rep[k]
         return level, message, values
 
     def tw_case(self):
@@ -418,8 +468,12 @@ class Runner:
 
     # ------------------------------------------------------------------ worker side
     def run(self):
-        """Worker loop until :meth:`stop`; never raises."""
+        """Worker loop until :meth:`stop`; never raises. Last, a checkpoint (when configured
+        and the state is good)."""
+        self._t_run = self._mono()
         try:
+            if self.outputs is not None:
+                self.outputs.call('begin', self.tw.case)
             self.start_outputs()
         except Exception as e:     # noqa: B902 (the worker must not die)
             self._fail(e)
@@ -428,6 +482,20 @@ class Runner:
                 self.iterate()
             except Exception as e:     # noqa: B902
                 self._fail(e)
+        self.final_checkpoint()
+
+    def final_checkpoint(self):
+        """Save a checkpoint at shutdown (checkpoint.on_exit); the path or None."""
+        if self.ck is None or not self.ck_on_exit or self.state in ('failed', 'diverged'):
+            return None
+        from .checkpoint import CheckpointError
+        try:
+            path = self.ck.save()
+        except CheckpointError as e:
+            self._log.error(f'final checkpoint not written: {e}')
+            return None
+        self._log.info(f'checkpoint at t = {self.sim_t:.4f} s: {path}')
+        return path
 
     def start_outputs(self):
         """Publish every output once (the initial state, or the state after a reset)."""
@@ -447,7 +515,7 @@ class Runner:
         self._wake.clear()
         self._commands_pass()
         self._ingest()
-        if self.state in ('diverged', 'failed', 'paused') or not self.anchored:
+        if self.state in ('diverged', 'failed', 'error', 'paused') or not self.anchored:
             self._wait(0.1)
             return
         s = self.settings
@@ -467,14 +535,21 @@ class Runner:
         self._apply(forcing)
         self.forcing = forcing
         t_start = self._mono()
-        try:
-            rep = self.tw.step()
-        except self._diverged_exc as e:
-            with self._lock:
-                self.state = 'diverged'
-                self.error = f'model diverged at t = {self.sim_t:.4f} s: {e}'
-            self._log.error(self.error + '; keeping the last good outputs, call ~/reset')
-            return
+        if self.sup is not None:
+            res = self.sup.step()
+            if not res.ok:
+                self._on_fault(res, self._mono() - t_start)
+                return
+            rep = res.step
+        else:
+            try:
+                rep = self.tw.step()
+            except self._diverged_exc as e:
+                with self._lock:
+                    self.state = 'diverged'
+                    self.error = f'model diverged at t = {self.sim_t:.4f} s: {e}'
+                self._log.error(self.error + '; keeping the last good outputs, call ~/reset')
+                return
         busy = self._mono() - t_start
         with self._lock:
             self.sim_t = float(self.tw.t)
@@ -495,7 +570,38 @@ class Runner:
             if held is not None:
                 self._log.warning(f'model at t = {self.sim_t:.4f} s: {rep.warnings[-1]}'
                                   + _suffix(held))
+        if self.outputs is not None:
+            self.outputs.call('step', self.tw.case, rep, self._mono() - self._t_run)
+        if self.ck is not None:
+            path = self.ck.maybe_save()
+            if path is not None:
+                self._log.info(f'checkpoint at t = {self.sim_t:.4f} s: {path}')
         self._publish()
+
+    def _on_fault(self, res, busy):
+        """A supervised step failed: the twin is back at the last good snapshot (RECOVERING,
+        retried by the next pass with a reduced step) or stepping stopped (ERROR)."""
+        from .supervisor import ERROR
+        f = res.fault
+        with self._lock:
+            self.busy_s += busy
+            self.sim_t = float(self.tw.t)
+            if res.state == ERROR:
+                self.state = 'error'
+                what = 'no fault' if f is None else f'{f.kind} at t = {f.t:.4f} s: {f.message}'
+                self.error = (f'stopped after {self.sup.consecutive} failed attempts in a row '
+                              f'(supervisor.max_retries = {self.sup.max_retries}); last fault '
+                              f'{what}')
+        if res.state == ERROR:
+            self._log.error(f'{self.error}; holding the last good state (t = {self.sim_t:.4f} '
+                            f's), call ~/reset')
+            self._publish(force=True)
+            return
+        held = self._throttle(('fault', f.kind), self.settings['node.warn_throttle'])
+        if held is not None:
+            self._log.warning(f'fault {f.kind} at t = {f.t:.4f} s: {f.message}; rolled back to '
+                              f't = {res.rolled_back_to:.4f} s, time step x '
+                              f'{self.sup.dt_scale:.3g}' + _suffix(held))
 
     def _apply(self, values, kind=None):
         """Set the forcing (the Twin applies it only for its driving input; it raises
@@ -531,7 +637,8 @@ class Runner:
                 continue
             with self._lock:
                 if not self.anchored:
-                    self.t0_ns = stamp
+                    # model time sim_t (0, or the time of a resumed checkpoint) is this stamp
+                    self.t0_ns = stamp - seconds_to_ns(self.sim_t)
                     self.anchored = True
                     if self.state == 'waiting':
                         self.state = 'running'
@@ -575,7 +682,10 @@ class Runner:
                 self._log.info(f'resumed at t = {self.sim_t:.4f} s')
 
     def _reset(self):
-        self.tw.reset()
+        if self.sup is not None:
+            self.sup.reset()
+        else:
+            self.tw.reset()
         now = self._input_now()
         with self._lock:
             self.sim_t = float(self.tw.t)
@@ -622,6 +732,93 @@ class Runner:
             self.n_particles = len(parts['kind'])
             self._sink.publish_particles(stamp, parts)
             self.published['particles'] += 1
+
+
+# ------------------------------------------------------------------------------ outputs
+class NodeRecording:
+    """The node's MCAP record (rosbag2 Jazzy bag folder ``out_dir``, made with
+    :func:`isph_twin.record.from_params`; a bag already there is an error): every input message
+    as received, logged at its receive time on the node clock, and every output message as
+    published (diagnostics included), logged at its publish time; the header stamps keep what
+    the messages carry (outputs: the simulated time on the input axis). Plus ``/geometry``
+    (visualization_msgs/MarkerArray of the outlines) once at the start. A sink of
+    :class:`isph_twin.runner.GuardedSinks`: ``message`` from any thread (the recorder locks)."""
+
+    name = 'mcap'
+
+    def __init__(self, cfg, out_dir, clock_ns, run_info=None):
+        from . import record
+        from .run_outputs import RUN_RECORD
+        meta = {RUN_RECORD: {str(k): str(v) for k, v in (run_info or {}).items()}}
+        self.rec = record.from_params(cfg, out_dir=out_dir, metadata=meta)
+        self.frame_id = cfg['node.frame_id']
+        self._clock_ns = clock_ns
+        self._closed = False
+
+    def add_topic(self, name, msg_type, qos):
+        self.rec.add_topic(name, msg_type, qos)
+
+    def begin(self, case):
+        from visualization_msgs.msg import MarkerArray
+
+        from .run_outputs import case_geometry
+        from .run_outputs import geometry_markers
+        from .run_outputs import latched_qos
+        geo = case_geometry(case)
+        if geo:
+            now = max(0, int(self._clock_ns()))
+            self.rec.add_topic('/geometry', MarkerArray, latched_qos())
+            self.rec.write('/geometry', geometry_markers(geo, now, self.frame_id), now)
+
+    def message(self, topic, msg, t_ns):
+        self.rec.write(topic, msg, max(0, int(t_ns)))
+
+    def stats(self):
+        files = [f.path for f in self.rec.files]
+        return {'dir': self.rec.bag_dir, 'files': files,
+                'bytes': sum(os.path.getsize(p) for p in files if os.path.isfile(p)),
+                'messages': sum(t.count for t in self.rec.topics.values()),
+                'topics': {t.name: t.count for t in self.rec.topics.values()}}
+
+    def close(self):
+        if not self._closed:
+            self._closed = True
+            self.rec.close()
+
+
+def resume_path(spec):
+    """The checkpoint file named by ``checkpoint.resume`` / ``--resume``: the file itself, or
+    the newest checkpoint in a folder; CheckpointError when there is none."""
+    from . import checkpoint
+    if os.path.isdir(spec):
+        path = checkpoint.latest(spec)
+        if path is None:
+            raise checkpoint.CheckpointError(f'{spec}: no checkpoint_NNNNNN.npz in this folder')
+        return path
+    return spec
+
+
+def make_supervisor(twin, cfg):
+    """An :class:`isph_twin.supervisor.Supervisor` from the ``supervisor.*`` values, or None
+    when supervisor.enabled is false."""
+    if not cfg.get('supervisor.enabled', True):
+        return None
+    from .supervisor import Supervisor
+    return Supervisor(twin, max_retries=cfg['supervisor.max_retries'],
+                      dt_factor=cfg['supervisor.dt_factor'],
+                      keep_every=cfg['supervisor.keep_every'],
+                      restore_after=cfg['supervisor.restore_after'],
+                      cfl_limit=cfg['supervisor.cfl_limit'],
+                      ppe_factor=cfg['supervisor.ppe_factor'])
+
+
+def make_checkpointer(twin, cfg, supervisor=None):
+    """A :class:`isph_twin.checkpoint.Checkpointer` into ``checkpoint.dir`` (None when empty)."""
+    if not cfg.get('checkpoint.dir'):
+        return None
+    from .checkpoint import Checkpointer
+    return Checkpointer(twin, cfg['checkpoint.dir'], every_s=cfg['checkpoint.every'],
+                        keep=cfg['checkpoint.keep'], supervisor=supervisor)
 
 
 # ------------------------------------------------------------------------------ ROS side
@@ -704,11 +901,34 @@ def make_node_class():
                 raise ConfigError(f'cannot build the twin: {e}') from None
             self._gate = InputGate()
             log = self.get_logger()
-            self.runner = Runner(self.tw, self.settings,
-                                 lambda: self.get_clock().now().nanoseconds, self, log)
+            from .checkpoint import CheckpointError
+            from .shutdown import GracefulExit
+            # outputs to close at shutdown, after the worker stopped (reverse order)
+            self.closers = GracefulExit(signals=())
+            self.resumed = None
+            try:
+                if cfg['checkpoint.resume']:
+                    from .checkpoint import restore_into
+                    path = resume_path(cfg['checkpoint.resume'])
+                    meta = restore_into(self.tw, path)
+                    self.resumed = {'path': os.path.realpath(path), 't': meta['t'],
+                                    'step': meta['step']}
+                    log.info(f'resumed from {path}: t = {meta["t"]:.4f} s, step '
+                             f'{meta["step"]}')
+                sup = make_supervisor(self.tw, cfg)
+                ck = make_checkpointer(self.tw, cfg, sup)
+            except (CheckpointError, ValueError) as e:
+                raise ConfigError(str(e)) from None
+            clock = self._clock_ns
+            self.recording = None
+            self.outputs = self._make_outputs(cfg, clock)
+            self.runner = Runner(self.tw, self.settings, clock, self, log, supervisor=sup,
+                                 checkpointer=ck, outputs=self.outputs,
+                                 checkpoint_on_exit=cfg['checkpoint.on_exit'])
             try:
                 check_cloud_rate(self.runner.n_particles, self.settings)
             except ValueError as e:
+                self.closers.close()
                 raise ConfigError(str(e)) from None
 
             latched = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
@@ -724,9 +944,22 @@ def make_node_class():
             self._pub_bed = self.create_publisher(PointCloud2, 'bed_profile', latched)
             self._pub_parts = self.create_publisher(PointCloud2, 'particles', latched)
             self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-            self.create_subscription(PointStamped, 'water_level', self._on_water_level,
-                                     inputs)
-            self.create_subscription(TwistStamped, 'inflow', self._on_inflow, inputs)
+            self._sub_level = self.create_subscription(PointStamped, 'water_level',
+                                                       self._on_water_level, inputs)
+            self._sub_inflow = self.create_subscription(TwistStamped, 'inflow',
+                                                        self._on_inflow, inputs)
+            if self.recording is not None:
+                try:
+                    for pub, qos in ((self._pub_scour, latched), (self._pub_scour_st, latched),
+                                     (self._pub_bed, latched), (self._pub_parts, latched),
+                                     (self._pub_diag, 10)):
+                        self.recording.add_topic(pub.topic_name, pub.msg_type, qos)
+                    # inputs: what the bags and `isph-twin replay` offer (reliable, depth 10)
+                    self.recording.add_topic(self._sub_level.topic_name, PointStamped, 10)
+                    self.recording.add_topic(self._sub_inflow.topic_name, TwistStamped, 10)
+                except Exception as e:     # noqa: B902 (RecordError, a missing .msg file)
+                    self.closers.close()
+                    raise ConfigError(f'record.dir: {e}') from None
             self.create_service(Trigger, '~/reset', self._on_reset)
             self.create_service(SetBool, '~/pause', self._on_pause)
             # diagnostics run on the steady clock: they keep coming when /clock stalls
@@ -740,7 +973,50 @@ def make_node_class():
             self.context.on_shutdown(self.runner.stop)     # SIGINT/SIGTERM stop the worker
             log.info(f'case {cfg["case"]}: {self.runner.n_particles} particles, driven by '
                      f'{self.runner.kind}; pacing {self.settings["node.pacing"]}; frame '
-                     f'{self.settings["node.frame_id"]!r}')
+                     f'{self.settings["node.frame_id"]!r}'
+                     + ('' if sup is None else f'; supervised (max_retries '
+                        f'{sup.max_retries})')
+                     + ('' if ck is None else f'; checkpoints every {ck.every_s:g} s into '
+                        f'{ck.dir}')
+                     + ('' if self.recording is None else f'; recording into '
+                        f'{self.recording.rec.bag_dir}'))
+
+        def _clock_ns(self):
+            return self.get_clock().now().nanoseconds
+
+        def _make_outputs(self, cfg, clock):
+            """The MCAP record (record.dir) and the Rerun logger (rerun.file, rerun.connect)
+            behind one guarded caller (an output that fails is counted and, after 5
+            failures, closed; it never stops the node), or None."""
+            from .record import RecordError
+            from .runner import GuardedSinks
+            items = []
+            try:
+                if cfg['rerun.file'] or cfg['rerun.connect']:
+                    from .run_outputs import RerunSink
+                    items.append(RerunSink(cfg))
+                if cfg['record.dir']:
+                    from . import __version__
+                    info = {'case': cfg['case'], 'isph_twin_version': __version__,
+                            'source': 'isph_twin node',
+                            'log_time': 'inputs: receive time, outputs: publish time (node '
+                            'clock)',
+                            'stamps': 'outputs: the simulated time on the input time axis '
+                            '(model time 0 = the first driving sample, or the resumed time)'}
+                    if self.resumed:
+                        info['resumed_from'] = self.resumed['path']
+                    self.recording = NodeRecording(cfg, cfg['record.dir'], clock, info)
+                    items.append(self.recording)
+            except (RecordError, ValueError, OSError) as e:
+                for it in items:
+                    it.close()
+                name = 'record.dir' if isinstance(e, RecordError) else 'rerun'
+                raise ConfigError(f'{name}: {e}') from None
+            if not items:
+                return None
+            out = GuardedSinks(items, self.get_logger().warning)
+            self.closers.add(out)
+            return out
 
         # -------------------------------------------------------------- parameters
         def _declare_parameters(self):
@@ -814,11 +1090,17 @@ def make_node_class():
 
         # -------------------------------------------------------------- inputs
         def _on_water_level(self, msg):
+            self._record_input(self._sub_level, msg)
             self._on_input('water_level', msg.header, (msg.point.z,))
 
         def _on_inflow(self, msg):
+            self._record_input(self._sub_inflow, msg)
             v = msg.twist.linear
             self._on_input('inflow', msg.header, (v.x, v.y, v.z))
+
+        def _record_input(self, sub, msg):
+            if self.recording is not None:
+                self.outputs.call('message', sub.topic_name, msg, self._clock_ns())
 
         def _on_input(self, kind, hdr, values):
             now = self.get_clock().now().nanoseconds
@@ -862,7 +1144,10 @@ def make_node_class():
             except Exception:     # noqa: B902
                 if self.context.ok():
                     raise
-                # SIGINT/SIGTERM shut the context down before the worker stopped: drop it
+                # the context was shut down before the worker stopped: drop it
+                return
+            if self.recording is not None:
+                self.outputs.call('message', pub.topic_name, msg, self._clock_ns())
 
         def _header(self, stamp_ns):
             return ros_conv.header(stamp_ns, self.settings['node.frame_id'])
@@ -897,9 +1182,12 @@ def make_node_class():
             self._worker.start()
 
         def stop(self, timeout=30.0):
+            """Stop the worker (it writes its last checkpoint), then close the MCAP record
+            and the Rerun recording (summary section, footer; idempotent)."""
             self.runner.stop()
             if self._worker.is_alive():
                 self._worker.join(timeout)
+            self.closers.close()
 
     return TwinNode
 
@@ -936,15 +1224,26 @@ def run(argv, prog='twin_node'):
         print(f'{prog}: error: unexpected arguments {extra} (ROS arguments go after '
               f'--ros-args)', file=sys.stderr)
         return 2
-    rclpy.init(args=argv)
+    from rclpy.signals import SignalHandlerOptions
+
+    from .shutdown import GracefulExit
+    # SIGINT/SIGTERM: GracefulExit (main thread) ends the spin loop; then the worker stops,
+    # writes its checkpoint, and the MCAP and Rerun outputs are closed (node.stop)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     code = 0
     try:
-        node = make_node_class()()
-        node.start()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
+        with GracefulExit() as stop:
+            node = make_node_class()()
+            stop.add(node.stop)
+            node.start()
+            executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            while not stop.requested and rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+            if stop.requested:
+                node.get_logger().info(f'{signal_name(stop.signum)}: stopping (closing the '
+                                       f'outputs)')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ConfigError as e:
@@ -959,6 +1258,14 @@ def run(argv, prog='twin_node'):
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def signal_name(signum):
+    import signal
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f'signal {signum}'
 
 
 def main(argv=None):

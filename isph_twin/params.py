@@ -281,6 +281,38 @@ PARAMS = {p.name: p for p in [
     _p('node.warn_throttle', 's', 5.0,
        'Least wall-clock time between two warnings of one kind (rejected input, lag).',
        0.0, 3600.0),
+    # --- fault supervision of the node's solver (isph_twin.supervisor; read-only in the node)
+    _p('supervisor.enabled', '-', True,
+       'Step the node through the supervisor: a bad step (non-finite state, particles out of '
+       'bounds, PPE not converged, CFL violation, an exception) is rolled back to the last '
+       'good snapshot and retried with a reduced time step.'),
+    _p('supervisor.max_retries', '-', 3,
+       'Failed retries in a row before the node stops stepping (ERROR; the last good outputs '
+       'stay latched until ~/reset).', 0, 1000),
+    _p('supervisor.dt_factor', '-', 0.5,
+       'Time-step reduction per fault (dt_max and cfl, or a fixed dt, times this).',
+       0.01, 0.99),
+    _p('supervisor.keep_every', 'steps', 1,
+       'Good steps between in-memory snapshots (the rollback target).', 1, 100000),
+    _p('supervisor.restore_after', 'steps', 20,
+       'Good steps per level of time-step restoration after a fault.', 1, 1000000),
+    _p('supervisor.cfl_limit', '-', 1.0,
+       'Post-step Courant number max|v| dt / h that counts as a fault.', 0.01, 100.0),
+    _p('supervisor.ppe_factor', '-', 10.0,
+       'A PPE residual above this times solver.ppe_tol counts as non-convergence.',
+       1.0, 1.0e12),
+    # --- checkpoints of the node and of offline runs (isph_twin.checkpoint; read-only)
+    _p('checkpoint.dir', '-', '',
+       'Folder for periodic checkpoints (checkpoint_NNNNNN.npz) and the one written at '
+       'shutdown; empty: none. Nothing is written outside it.'),
+    _p('checkpoint.every', 's', 60.0,
+       'Wall-clock time between periodic checkpoints (taken only while the supervisor is OK); '
+       '0: only at shutdown.', 0.0, 1.0e7),
+    _p('checkpoint.keep', '-', 3, 'Newest checkpoint files kept in checkpoint.dir.', 1, 10000),
+    _p('checkpoint.on_exit', '-', True, 'Write a checkpoint when the node or run stops.'),
+    _p('checkpoint.resume', '-', '',
+       'Start from this checkpoint file, or from the newest checkpoint in this folder; empty: '
+       'from the initial state.'),
     # --- Rerun views (isph_twin.rerun_view)
     _p('rerun.file', '-', '',
        'Write a Rerun recording (.rrd) of the run to this path; empty: none.'),

@@ -189,6 +189,43 @@ def _geometry(case):
     return [(f'part_{i}', np.asarray(g, float)) for i, g in enumerate(fn())]
 
 
+def latched_qos():
+    """What the scour topics, clouds and geometry are offered with (by the node, and in the
+    recordings): reliable, transient local, keep last 1."""
+    from rclpy.qos import DurabilityPolicy
+    from rclpy.qos import HistoryPolicy
+    from rclpy.qos import QoSProfile
+    from rclpy.qos import ReliabilityPolicy
+    return QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def geometry_markers(geo, stamp_ns, frame_id):
+    """visualization_msgs/MarkerArray, one LINE_STRIP per ``(name, (M, 2) [x, z])`` outline."""
+    from geometry_msgs.msg import Point
+    from visualization_msgs.msg import Marker
+    from visualization_msgs.msg import MarkerArray
+
+    from . import ros_conv
+    out = MarkerArray()
+    for i, (name, line) in enumerate(geo):
+        m = Marker(header=ros_conv.header(stamp_ns, frame_id), ns=name, id=i,
+                   type=Marker.LINE_STRIP, action=Marker.ADD)
+        m.pose.orientation.w = 1.0
+        m.scale.x = 0.02 * max(float(np.ptp(line[:, 0])), float(np.ptp(line[:, 1])), 1e-3)
+        m.color.r = m.color.g = m.color.b = 0.3
+        m.color.a = 1.0
+        m.points = [Point(x=float(x), y=0.0, z=float(z)) for x, z in line]
+        out.markers.append(m)
+    return out
+
+
+def case_geometry(case):
+    """The outlines of a case as (name, (M, 2) array) pairs."""
+    return _geometry(case)
+
+
 def scene_bounds(case):
     """(x0, x1, z0, z1) around the outlines (with room above for the water), or None."""
     geo = _geometry(case)
@@ -253,16 +290,10 @@ class McapSink:
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PointStamped
         from geometry_msgs.msg import TwistStamped
-        from rclpy.qos import DurabilityPolicy
-        from rclpy.qos import HistoryPolicy
-        from rclpy.qos import QoSProfile
-        from rclpy.qos import ReliabilityPolicy
         from sensor_msgs.msg import PointCloud2
         from std_msgs.msg import Float64
         from visualization_msgs.msg import MarkerArray
-        latched = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        latched = latched_qos()
         self.scour = hasattr(case, 'bed')
         self.kind = getattr(case, 'forcing_kind', None) if self.scour else None
         if self.kind == 'water_level':
@@ -278,26 +309,8 @@ class McapSink:
         geo = _geometry(case)
         if geo:
             self.rec.add_topic('/geometry', MarkerArray, latched)
-            self.rec.write('/geometry', self._markers(geo, float(case.model.state.t)),
-                           _ns(case.model.state.t))
-
-    def _markers(self, geo, t):
-        from geometry_msgs.msg import Point
-        from visualization_msgs.msg import Marker
-        from visualization_msgs.msg import MarkerArray
-
-        from . import ros_conv
-        out = MarkerArray()
-        for i, (name, line) in enumerate(geo):
-            m = Marker(header=ros_conv.header(_ns(t), self.frame_id), ns=name, id=i,
-                       type=Marker.LINE_STRIP, action=Marker.ADD)
-            m.pose.orientation.w = 1.0
-            m.scale.x = 0.02 * max(float(np.ptp(line[:, 0])), float(np.ptp(line[:, 1])), 1e-3)
-            m.color.r = m.color.g = m.color.b = 0.3
-            m.color.a = 1.0
-            m.points = [Point(x=float(x), y=0.0, z=float(z)) for x, z in line]
-            out.markers.append(m)
-        return out
+            ns = _ns(case.model.state.t)
+            self.rec.write('/geometry', geometry_markers(geo, ns, self.frame_id), ns)
 
     def step(self, case, info, wall_s):
         self.steps += 1

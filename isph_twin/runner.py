@@ -136,6 +136,9 @@ class _Sinks:
         return out
 
 
+GuardedSinks = _Sinks     # public name: the node guards its outputs the same way
+
+
 def _jsonable(v):
     if isinstance(v, dict):
         return {str(k): _jsonable(x) for k, x in v.items()}
@@ -208,8 +211,13 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
     from .core.solver import SimulationDiverged
 
     t_build = time.perf_counter()
+    tw = ck = resumed = None
     try:
-        case = cases.build(cfg['case'], cfg)
+        if cfg['checkpoint.dir'] or cfg['checkpoint.resume']:
+            tw, ck, resumed = _checkpointed_twin(cfg)
+            case = tw.case
+        else:
+            case = cases.build(cfg['case'], cfg)
     except ValueError as e:
         raise ConfigError(f'cannot build case {cfg["case"]!r}: {e}') from None
     model = case.model
@@ -293,6 +301,11 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
             for k, v in info.timings.items():
                 timings[k] = timings.get(k, 0.0) + v
             warns.add(info.warnings, st.step, st.t)
+            if tw is not None:
+                tw.steps += 1
+                tw.idle_steps += bool(getattr(info, 'idle', False))
+                if ck is not None:
+                    ck.maybe_save()
             sinks.call('step', case, info, time.perf_counter() - t0)
             if st.t >= next_out - 1e-12 * max(1.0, duration):
                 record()
@@ -329,6 +342,12 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
             pass
     if live is not None:
         live.close()
+    if ck is not None and cfg['checkpoint.on_exit'] and status in ('ok', 'interrupted'):
+        from .checkpoint import CheckpointError
+        try:
+            ck.save()
+        except CheckpointError as e:
+            echo(f'final checkpoint not written: {e}')
     sinks.call('end', case, series[-1], status)
 
     steps = len(iters)
@@ -370,6 +389,13 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
         summary['scour'] = scour_summary(case)
         if forcing is not None:
             summary['forcing'] = forcing.describe()
+    if tw is not None:
+        summary['checkpoint'] = {
+            'resumed_from': resumed, 'dir': None if ck is None else ck.dir,
+            'saved': 0 if ck is None else ck.saved,
+            'last_path': None if ck is None else ck.last_path,
+            'errors': 0 if ck is None else ck.errors,
+            'last_error': None if ck is None else ck.last_error}
     sinks.close()
     if sinks.items:
         summary['outputs'] = sinks.report()
@@ -377,6 +403,39 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
     if out_dir is not None:
         write_outputs(out_dir, summary, series, case)
     return summary
+
+
+def _checkpointed_twin(cfg):
+    """(twin, checkpointer or None, resume info or None) for a run with checkpoint.dir or
+    checkpoint.resume: a :class:`isph_twin.twin.Twin` (scour cases only), restored from the
+    checkpoint (a file, or the newest in a folder) when asked. ConfigError for a refused
+    checkpoint or folder."""
+    from .checkpoint import CheckpointError
+    from .checkpoint import Checkpointer
+    from .checkpoint import latest
+    from .checkpoint import restore_into
+    from .twin import SCOUR_CASES
+    from .twin import Twin
+    if cfg['case'] not in SCOUR_CASES:
+        raise ConfigError(f'checkpoints (checkpoint.dir, checkpoint.resume) are for the scour '
+                          f'cases ({", ".join(SCOUR_CASES)}), not {cfg["case"]!r}')
+    tw = Twin(cfg)
+    resumed = None
+    try:
+        spec = cfg['checkpoint.resume']
+        if spec:
+            path = latest(spec) if os.path.isdir(spec) else spec
+            if path is None:
+                raise CheckpointError(f'{spec}: no checkpoint_NNNNNN.npz in this folder')
+            meta = restore_into(tw, path)
+            resumed = {'path': os.path.realpath(path), 't': meta['t'], 'step': meta['step']}
+        ck = None
+        if cfg['checkpoint.dir']:
+            ck = Checkpointer(tw, cfg['checkpoint.dir'], every_s=cfg['checkpoint.every'],
+                              keep=cfg['checkpoint.keep'])
+    except CheckpointError as e:
+        raise ConfigError(str(e)) from None
+    return tw, ck, resumed
 
 
 def _progress_bar(duration, name, progress):

@@ -82,10 +82,11 @@ class NodeProcess:
             if not self._log.closed:
                 self._log.flush()
 
-    def stop(self, timeout=20.0):
-        """SIGINT (a clean shutdown), then SIGKILL after ``timeout``; returns the exit code."""
+    def stop(self, timeout=20.0, sig=signal.SIGINT):
+        """``sig`` (SIGINT or SIGTERM: a clean shutdown), then SIGKILL after ``timeout``;
+        returns the exit code."""
         if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
+            self.proc.send_signal(sig)
             try:
                 self.proc.wait(timeout)
             except subprocess.TimeoutExpired:

@@ -281,7 +281,7 @@ def test_runner_realtime_pacing_stops_at_the_input_clock(twin):
         r.iterate()
     # the model trails the clock by less than one step, never runs ahead
     assert 0.03 - r.last_dt < r.sim_t <= 0.03 + 1e-9
-    assert r.idle_steps == 1 and r.last_dt <= 0.002
+    assert r.idle_steps == 0 and r.last_dt <= 0.002   # the jet is asked to flow: no idling
     steps = r.steps
     for _ in range(3):
         r.iterate()
@@ -441,3 +441,115 @@ def test_cli_node_subcommand(capsys):
     assert 'usage: isph-twin node' in out and '--ros-args' in out
     assert cli.main(['node', '--config', '/no/such/file.yaml']) == 2
     assert 'config file not found' in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------- supervised
+def _supervised(twin, clock, ck_dir=None, **settings):
+    from isph_twin.supervisor import Supervisor
+    r, log, sink = _runner(twin, clock, **settings)
+    sup = Supervisor(twin, max_retries=2, dt_factor=0.5)
+    ck = None
+    if ck_dir is not None:
+        from isph_twin.checkpoint import Checkpointer
+        ck = Checkpointer(twin, ck_dir, every_s=0.0, keep=2, supervisor=sup)
+    s = dict(r.settings)
+    return Runner(twin, s, clock, sink, log, supervisor=sup, checkpointer=ck), log, sink
+
+
+def test_supervised_runner_recovers_from_a_fault_then_stops_at_error_and_reset_clears(
+        twin, monkeypatch):
+    """A transient fault: rolled back, retried with a halved step, diagnostics WARN
+    (RECOVERING); a persistent one: ERROR after max_retries retries, the last good state is
+    published again and held; ~/reset clears it."""
+    from isph_twin.core.solver import SimulationDiverged
+    clock = Clock(T0)
+    r, log, sink = _supervised(twin, clock, **{'node.pacing': 'free'})
+    _inflow(r, T0, -1.0, clock)
+    for _ in range(3):
+        r.iterate()
+    assert r.steps == 3 and r.sup.state == 'OK'
+    t_good = twin.t
+    real_step = type(twin).step
+    fail = {'n': 1}
+
+    def flaky(self=twin):
+        if fail['n'] > 0:
+            fail['n'] -= 1
+            raise SimulationDiverged('non-finite velocity at particle 7')
+        return real_step(self)
+    monkeypatch.setattr(twin, 'step', flaky)
+    r.iterate()                                      # the fault: rolled back
+    assert r.sup.state == 'RECOVERING' and twin.t == t_good and r.sim_t == t_good
+    level, message, values = r.report()
+    assert level == 'WARN' and 'recovering' in message and 'nonfinite' in message
+    assert values['supervisor'] == 'RECOVERING'
+    assert values['supervisor.faults_nonfinite'] == 1
+    assert values['supervisor.dt_scale'] == 0.5 and values['supervisor.rollbacks'] == 1
+    assert log.count('warning', 'fault nonfinite') == 1
+    r.iterate()                                      # the retry goes through
+    assert r.state == 'running' and twin.t > t_good and r.steps == 4
+    # a persistent fault: 1 + max_retries attempts, then ERROR with the last good state held
+    fail['n'] = 10 ** 6
+    t_good = twin.t
+    n_out = len(sink.out)
+    for _ in range(5):
+        r.iterate()
+    assert r.state == 'error' and r.sup.state == 'ERROR' and twin.t == t_good
+    assert fail['n'] == 10 ** 6 - 3                  # 1 + 2 retries, no more attempts
+    assert [o[0] for o in sink.out[n_out:]] == ['scour', 'bed_profile', 'particles']
+    assert sink.out[-1][1] == r.stamp_ns()           # the last good state, re-published
+    level, message, values = r.report()
+    assert level == 'ERROR' and 'supervisor.max_retries = 2' in message
+    assert values['supervisor.errors'] == 1 and values['supervisor.consecutive_failures'] == 3
+    assert log.count('error', 'holding the last good state') == 1
+    monkeypatch.undo()
+    r.request('reset')
+    r.iterate()
+    r.iterate()
+    assert r.state == 'running' and r.sup.state == 'OK' and r.steps >= 1
+    assert r.report()[0] == 'OK'
+
+
+def test_worker_writes_a_checkpoint_at_stop_and_a_resumed_runner_keeps_its_time(
+        twin, tmp_path):
+    from isph_twin import checkpoint
+    from isph_twin.twin import Twin
+    clock = Clock(T0)
+    r, log, sink = _supervised(twin, clock, ck_dir=tmp_path / 'ck', **{'node.pacing': 'free'})
+    _inflow(r, T0, -1.0, clock)
+    th = threading.Thread(target=r.run)
+    th.start()
+    try:
+        for _ in range(500):
+            if r.steps >= 4:
+                break
+            th.join(0.01)
+    finally:
+        r.stop()
+        th.join(30)
+    assert not th.is_alive() and r.steps >= 4
+    files = checkpoint.checkpoint_files(tmp_path / 'ck')
+    assert len(files) == 1 and log.count('info', 'checkpoint at t = ') == 1
+    meta = checkpoint.read_metadata(files[0])
+    assert meta['t'] == twin.t == r.sim_t > 0.0
+    # resume: model time t_ckpt is the first driving stamp
+    tw2 = Twin(node_client.twin_cfg())
+    checkpoint.restore_into(tw2, files[0])
+    r2 = Runner(tw2, dict(r.settings), clock, Sink(), Log())
+    assert r2.sim_t == meta['t']
+    _inflow(r2, T0 + 50 * S, -1.0, clock)
+    r2.iterate()
+    assert r2.t0_ns == T0 + 50 * S - round(meta['t'] * S)
+    assert r2.steps == 1 and r2.sim_t > meta['t']
+
+
+def test_cli_node_options_become_string_parameters_after_the_ros_args():
+    from isph_twin import cli
+    args = cli.build_parser().parse_args(
+        ['node', '--mcap', 'out/1', '--rerun', "it's.rrd", '--resume', 'ck',
+         '--checkpoint-dir', 'true', '--ros-args', '-p', 'record.dir:=x'])
+    got = cli.node_ros_args(args)
+    assert got == ['--ros-args', '-p', 'record.dir:=x', '-p', "record.dir:='out/1'",
+                   '-p', "rerun.file:='it''s.rrd'", '-p', "checkpoint.resume:='ck'",
+                   '-p', "checkpoint.dir:='true'"]
+    assert cli.node_ros_args(cli.build_parser().parse_args(['node'])) == []
