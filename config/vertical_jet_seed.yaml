@@ -1,5 +1,5 @@
-# Plane vertical jet at the size of the seed's reference run (113,766 particles there; about
-# 114,000 here): the standard case (config/vertical_jet.yaml) scaled by 2.2 in every length
+# Plane vertical jet at the size of the seed's reference run (113,766 particles there; 109,270
+# here): the standard case (config/vertical_jet.yaml) scaled by 2.2 in every length
 # at the same particle spacing (1 cm) and time step (1 ms), i.e. B = 0.22 m (22 particles
 # across the jet), h/B = 5, u0 = 0.74 m/s. A long run (about an hour on 2 cores):
 #   isph-twin run vertical_jet --config config/vertical_jet_seed.yaml --out out/jet_seed
