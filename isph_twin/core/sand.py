@@ -356,7 +356,7 @@ class SandBed:
         sus, ix, iz = sus[cand], ix[cand], iz[cand]
         gx, gz = self._gradient(occ)
         nrm, theta = self._normal(gx, gz, ix, np.maximum(iz - 1, 0))
-        speed, ubc = self._threshold(nrm, theta, st.vel[sus])
+        _, ubc = self._threshold(nrm, theta, st.vel[sus])
         speed = np.hypot(st.vel[sus, 0], st.vel[sus, 1])
         slow = speed < ubc
         n = 0
