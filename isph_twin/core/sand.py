@@ -392,6 +392,10 @@ class SandBed:
         moved = 0
         for _ in range(max_sweeps):
             H = self._heights(occ)
+            # nothing too steep anywhere (the usual case): done, without the column loop
+            if not any(np.any(np.abs(H[w:] - H[:-w]) > w * self.tan_repose + 1.0)
+                       for w in range(1, window + 1) if w < H.size):
+                break
             moves = []
             targets = set()
             for i in range(self.ncol):
