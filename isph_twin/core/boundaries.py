@@ -82,13 +82,9 @@ class Inlet:
 
 
 def remove_outside(model, x0, x1, z0, z1):
-    """Outlet: remove mobile particles outside the box; returns how many were removed."""
-    st = model.state
-    x, z = st.pos[:, 0], st.pos[:, 1]
-    out = (st.kind == sph.FLUID) & ((x < x0) | (x > x1) | (z < z0) | (z > z1))
-    n = int(np.count_nonzero(out))
-    model.remove_particles(out)
-    return n
+    """Outlet: remove moving particles (water, suspended sand) outside the box; returns how
+    many were removed (:func:`remove_outside_counted` splits the count)."""
+    return sum(remove_outside_counted(model, x0, x1, z0, z1))
 
 
 class CrestInlet:
