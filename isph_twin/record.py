@@ -338,7 +338,7 @@ class _Cdr:
 
     def message(self, msg):
         fields = list(msg.get_fields_and_field_types())
-        if not fields:          # empty messages carry one placeholder byte
+        if not fields:          # CDR: an empty struct is serialised as one zero byte
             self.buf += b'\x00'
             return
         for name, t in zip(fields, type(msg).SLOT_TYPES):

@@ -3,6 +3,7 @@ independent reader, and carrying the documented transform (checked against the r
 
 import math
 import os
+import re
 import subprocess
 import sys
 
@@ -42,11 +43,28 @@ def test_bags_folder_is_small_and_documented():
             assert section in text, (name, section)
 
 
+RAW_FILES = ('pari_gps_buoy_802_tohoku2011.dat', 'hugo1989_coops_8665530_hourly.csv',
+             'seaside_osu_park2013/Location_B1.txt',
+             'seaside_osu_park2013/Gauge_locations_near_city.csv')
+
+
+def test_raw_files_match_their_recorded_sha256():
+    """Runs on any clone: each copied raw record hashes to the sha256 its provenance README
+    recorded when it was copied from ../shared/data (so an edited number is caught even
+    where the shared originals are not mounted)."""
+    import hashlib
+    with open(os.path.join(RAW, 'README.md'), encoding='utf-8') as f:
+        rows = {m.group(1): m.group(2) for m in
+                re.finditer(r'^\| `([^`]+)` \|.*\| `([0-9a-f]{64})` \|$', f.read(), re.M)}
+    assert set(RAW_FILES) <= set(rows), sorted(rows)
+    for rel in RAW_FILES:
+        with open(os.path.join(RAW, rel), 'rb') as f:
+            assert hashlib.sha256(f.read()).hexdigest() == rows[rel], rel
+
+
 @pytest.mark.skipif(not os.path.isdir(SHARED), reason='shared reference data not mounted')
 def test_raw_files_are_verbatim_copies():
-    for rel in ('pari_gps_buoy_802_tohoku2011.dat', 'hugo1989_coops_8665530_hourly.csv',
-                'seaside_osu_park2013/Location_B1.txt',
-                'seaside_osu_park2013/Gauge_locations_near_city.csv'):
+    for rel in RAW_FILES:
         with open(os.path.join(RAW, rel), 'rb') as a, open(os.path.join(SHARED, rel), 'rb') as b:
             assert a.read() == b.read(), rel
 
@@ -77,12 +95,13 @@ def test_independent_reader_and_provenance(name):
 RERUN = os.path.join(os.path.dirname(sys.executable), 'rerun')
 
 
-@pytest.mark.skipif(not os.path.isfile(RERUN), reason='rerun-sdk CLI not installed')
 @pytest.mark.parametrize('name', bags.BAG_NAMES)
 def test_rerun_mcap_check_accepts_the_file(name):
     """A third reader, in Rust: `rerun mcap check --full` checks the structure and the
     timelines, and derives the ros2_timestamp timeline from the header stamps it decodes with
     our schemas (a wrong schema leaves that timeline out)."""
+    # rerun-sdk is a pinned requirement: its CLI must be there
+    assert os.path.isfile(RERUN), f'{RERUN} missing: the venv lacks rerun-sdk (requirements.txt)'
     path = os.path.join(BAGS, name, f'{name}_0.mcap')
     env = dict(os.environ, CI='1')
     proc = subprocess.run([RERUN, 'mcap', 'check', '--full', path], capture_output=True,

@@ -213,8 +213,8 @@ def test_rerun_mcap_check_accepts_a_recording(tmp_path):
     import subprocess
     import sys
     rerun = os.path.join(os.path.dirname(sys.executable), 'rerun')
-    if not os.path.isfile(rerun):
-        pytest.skip('rerun-sdk CLI not installed')
+    # rerun-sdk is a pinned requirement: its CLI must be there
+    assert os.path.isfile(rerun), f'{rerun} missing: the venv lacks rerun-sdk (requirements.txt)'
     bag, _ = _record_sample(tmp_path, 'lz4')
     proc = subprocess.run([rerun, 'mcap', 'check', '--full', os.path.join(bag, 'run1_0.mcap')],
                           capture_output=True, text=True, timeout=60,
