@@ -222,7 +222,7 @@ def ref_normals(c):
 def ref_ppe(c, alpha=ALPHA):
     """Dense PPE (sph.assemble_ppe docstring). ACTIVE row i:
     sum_j w_ij (P_i - P_j) = -V_i [rho0/dt div_i + alpha eps_i rho0 (1 - n_i/n0)/dt^2]
-    + sum_walls w_ij jump_ij, w_ij = -2 V_i V_j k_ij F_ij, k_ij = 2 k_i k_j/(k_i + k_j) for
+    + sum_walls w_ij jump_ij, w_ij = -2 V_i V_j k_ij F_ij, k_ij = (k_i + k_j)/2 for
     mobile j (off-diagonal -w_ij only to ACTIVE j; Dirichlet j: diagonal only), k_ij = k_i for a
     wall j (the jump divides by k_i, so the wall flux is k-free), jump_ij = rho0/(dt k_i)
     (vhat_i . n_j)(-n_j . r_ij); div_i = -sum_mobile j V_j (vhat_i - vhat_j) . grad_i W_ij.
@@ -238,7 +238,7 @@ def ref_ppe(c, alpha=ALPHA):
     fl = act[i] & mob[j]
     dvt = -vol[j] * g * np.sum((vh[i] - vh[j]) * d, axis=1)
     div = _sum(c, dvt, fl)
-    wf = -2.0 * vol[i] * vol[j] * (2.0 * k[i] * k[j] / (k[i] + k[j])) * f
+    wf = -2.0 * vol[i] * vol[j] * (0.5 * (k[i] + k[j])) * f
     np.add.at(a, (i[fl], i[fl]), wf[fl])
     off = fl & act[j]
     a[i[off], j[off]] = -wf[off]

@@ -22,6 +22,7 @@ runs the whole solve.
 import numba as nb
 import numpy as np
 import pyamg
+import scipy.linalg
 import scipy.sparse as sp
 
 # Below this many rows a level runs serially: a parallel region costs more in thread start-up
@@ -259,8 +260,22 @@ def _coarse_inverse(A):
     inv[k, k] = 1.0 / d[k]
     rest = np.nonzero(~iso)[0]
     if rest.size:
-        inv[np.ix_(rest, rest)] = np.linalg.pinv(A[rest][:, rest].toarray())
+        inv[np.ix_(rest, rest)] = _spd_inverse(A[rest][:, rest].toarray())
     return inv
+
+
+def _spd_inverse(a):
+    """Inverse of a symmetric positive definite matrix by Cholesky (a few times faster than
+    the SVD of a pseudo-inverse); the pseudo-inverse where it is singular or too ill-conditioned
+    for Cholesky to be trusted (a closed sub-domain's pressure constant)."""
+    try:
+        c = scipy.linalg.cho_factor(a, lower=True, check_finite=False)
+    except np.linalg.LinAlgError:
+        return np.linalg.pinv(a)
+    d = np.abs(np.diag(c[0]))
+    if d.min() <= 1e-7 * d.max():           # pivot ratio^2 ~ 1e-14: numerically singular
+        return np.linalg.pinv(a)
+    return scipy.linalg.cho_solve(c, np.eye(a.shape[0]), check_finite=False)
 
 
 class AMGCG:
@@ -285,6 +300,28 @@ class AMGCG:
         for k, L in enumerate(self._coarse, start=1):
             o = self.noff[k]
             self.dinv[o:o + self.nsz[k]] = 1.0 / L.diagonal()
+
+    def adapt(self, keep, added):
+        """Follow a change of the particle set without a new setup: the finest level keeps the
+        rows ``keep`` of the old one (in that order) and gains ``added`` new rows at the end.
+        Interpolation loses the dropped rows and gets zero rows for the new ones (those are
+        reached by the Jacobi smoothing of the finest level alone); the coarse levels stay.
+        The V-cycle stays symmetric positive definite, so CG still applies; it converges a
+        little more slowly until the next setup."""
+        keep = np.asarray(keep, np.int64)
+        P = self._P[0][keep]
+        if added:
+            P = sp.vstack([P, sp.csr_matrix((int(added), P.shape[1]))], format='csr')
+        P = sp.csr_matrix(P)
+        self._P[0] = P
+        self._R[0] = sp.csr_matrix(P.T)
+        n_old = int(self.nsz[0])
+        self.nsz = self.nsz.copy()
+        self.nsz[0] = keep.size + int(added)
+        self.noff = np.concatenate([[0], np.cumsum(self.nsz)[:-1]]).astype(np.int64)
+        self.dinv = np.concatenate([np.zeros(self.nsz[0]), self.dinv[n_old:]])
+        self.p_pack = _pack(self._P)
+        self.r_pack = _pack(self._R)
 
     def solve(self, A, b, x0, tol, maxiter):
         """Return ``(x, iterations, relative residual)`` for the current matrix A (same size

@@ -39,6 +39,15 @@ class PressureSolver:
         self._ml = None
         self._M = None
 
+    def adapt(self, keep, added):
+        """The particle set changed: rows ``keep`` of the old matrix remain (in that order) and
+        ``added`` rows follow. The numba multigrid follows without a new setup
+        (:meth:`AMGCG.adapt`); the other methods set up again at the next solve."""
+        if self.method == 'rs_numba' and self._ml is not None:
+            self._ml.adapt(keep, added)
+        else:
+            self.invalidate()
+
     @property
     def needs_rebuild(self):
         return self._M is None or self._age >= self.rebuild_every

@@ -229,20 +229,29 @@ class ISPH:
 
     # ------------------------------------------------------------------ the step
     def add_particles(self, pos, vel, kind=sph.FLUID, mass=None):
-        """Inject particles (inflow). The PPE hierarchy is rebuilt at the next step."""
+        """Inject particles (inflow); the PPE hierarchy follows them
+        (:meth:`PressureSolver.adapt`)."""
         mass = self.rho0 * self.dx ** 2 if mass is None else mass
+        n = self.state.n
         self.state.append(pos, vel, kind, mass)
-        self._resized()
+        self._resized(np.arange(n), self.state.n - n)
 
     def remove_particles(self, mask):
-        """Take particles out (outflow). The PPE hierarchy is rebuilt at the next step."""
+        """Take particles out (outflow); the PPE hierarchy follows them."""
+        mask = np.asarray(mask, bool)
         if np.any(mask):
-            self.state.remove(mask)
-            self._resized()
+            keep = np.nonzero(~mask)[0]
+            self.state.permute(keep)
+            self._resized(keep, 0)
 
-    def _resized(self):
+    def _resized(self, keep=None, added=0):
+        """The particle arrays changed size: new work arrays; the PPE hierarchy adapts to the
+        kept rows ``keep`` plus ``added`` new ones, or (``keep`` None) is rebuilt."""
         self._alloc()
-        self.ppe.invalidate()
+        if keep is None:
+            self.ppe.invalidate()
+        else:
+            self.ppe.adapt(keep, added)
 
     @property
     def has_bed(self):

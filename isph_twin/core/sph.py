@@ -15,7 +15,12 @@ Operators (every one a gather over the neighbours j of i):
                                  <lap f>_i = sum_j 2 V_j F_ij (f_i - f_j)
   and the variable-coefficient form used in the PPE:
                                  <div(k grad P)>_i = sum_j 2 V_j k_ij F_ij (P_i - P_j),
-  k_ij the harmonic mean of k_i and k_j (symmetric, conservative across porosity jumps)
+  k_ij = (k_i + k_j)/2, the arithmetic mean: the one for which the hydrostatic pressure is an
+  exact discrete solution across a porosity jump, given the difference-form divergence below
+  (at rest vhat = k dt g jumps with k, and sum_j 2 V_j k_ij F_ij (P_i - P_j) for linear P
+  equals rho0/dt <div vhat>_i only if 2 (k_ij - k_i) = k_j - k_i). A harmonic mean, the usual
+  flux-continuity choice of finite volumes, left water on a sand bed with a spurious upward
+  acceleration of about g (test_porous_interface.py).
 * divergence (Monaghan 1992, Annu. Rev. Astron. Astrophys. 30, 543, eq. 2.9 form):
                                  <div v>_i = -sum_j V_j v_ij . grad_i W_ij
 * gradient, difference form with kernel renormalisation (Bonet & Lok 1999, Comput. Methods
@@ -326,6 +331,7 @@ def assemble_ppe(pos, kind, mass, start, nbr, status, vhat, kcoef, numden, eps, 
     multiplied by -V_i:
         sum_j w_ij (P_i - P_j) = -V_i [rho0/dt <div vhat>_i + alpha eps_i (rho0 - <rho_i>)/dt^2],
         w_ij = -2 V_i V_j k_ij F_ij > 0,
+    k_ij = (k_i + k_j)/2 (see the module docstring for why the arithmetic mean),
     i.e. <div(k grad P)>_i = rho0/dt <div vhat>_i + alpha eps_i (rho0 - <rho_i>)/dt^2, which with
     uniform eps and no resistance (k = eps/C_r) is exactly
         <lap P>_i = C_r/eps (rho0/dt <div vhat>_i + alpha eps (rho0 - <rho_i>)/dt^2)
@@ -370,7 +376,7 @@ def assemble_ppe(pos, kind, mass, start, nbr, status, vhat, kcoef, numden, eps, 
             if _in_ppe(kind[j]):
                 dv -= vj * g * ((vhat[i, 0] - vhat[j, 0]) * dx + (vhat[i, 1] - vhat[j, 1]) * dz)
                 kj = kcoef[j]
-                w = -2.0 * vi * vj * (2.0 * ki * kj / (ki + kj)) * g * r2 / (r2 + eta2)
+                w = -2.0 * vi * vj * (0.5 * (ki + kj)) * g * r2 / (r2 + eta2)
                 diag += w
                 if status[j] == ACTIVE:
                     data[e] = -w
