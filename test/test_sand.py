@@ -207,6 +207,40 @@ def test_avalanche_restores_repose_and_conserves_sand():
     assert bed.counts['avalanched'] > 0
 
 
+def test_bed_change_after_a_stable_update_is_seen():
+    """The avalanche sweep is skipped while the occupancy is unchanged: after an update of a
+    stable flat bed, a hole dug into it (grains taken out, as an outlet would) must still
+    collapse at the next update. The smoothed sand gradient at the new surface equals the
+    padded-lattice correlation of the docstring (with scipy)."""
+    model, bed = _build([16] * NCOL, water_top=0.3)
+    assert bed.update(1e-3)['avalanched'] == 0
+    st = model.state
+    col = np.floor(st.pos[:, 0] / DX).astype(int)
+    hole = (st.kind == sph.SAND) & (col >= 18) & (col < 22) & (st.pos[:, 1] > 4 * DX)
+    st.kind[hole] = sph.FLUID
+    _neighbours(model)
+    c = bed.update(1e-3)
+    assert c['avalanched'] > 0
+    occ, _ = bed._grid()
+    ix, iz = np.nonzero(bed._surface_sites(occ))
+    np.testing.assert_allclose(bed._gradient(occ, ix, iz), _gradient_reference(bed, occ, ix, iz),
+                               rtol=1e-12, atol=1e-12)
+
+
+def _gradient_reference(bed, occ, ix, iz):
+    """grad S of sand.py's docstring by scipy's correlate on the padded lattice (walls: the
+    edge columns repeated at the sides, sand below, empty above)."""
+    from scipy import ndimage
+    m = bed._m
+    f = np.pad(occ.astype(float), ((m, m), (0, 0)), mode='edge')
+    f = np.pad(f, ((0, 0), (m, 0)), mode='constant', constant_values=1.0)
+    f = np.pad(f, ((0, 0), (0, m)), mode='constant', constant_values=0.0)
+    v = bed.dx * bed.dx
+    gx = ndimage.correlate(f, bed._gx, mode='constant', cval=0.0)[m:-m, m:-m] * v
+    gz = ndimage.correlate(f, bed._gz, mode='constant', cval=0.0)[m:-m, m:-m] * v
+    return gx[ix, iz], gz[ix, iz]
+
+
 def test_profile_and_scour_depth():
     heights = [10] * NCOL
     heights[15] = 7
@@ -227,3 +261,38 @@ def test_sand_off_lattice_is_an_error():
     st.pos[np.nonzero(st.kind == sph.SAND)[0][0]] = (-1.0, 0.0)
     with pytest.raises(ValueError, match='outside the lattice'):
         bed.update(1e-3)
+
+
+def _slide_plan_reference(H, tan_repose, window):
+    """The avalanche rule of sand.py's docstring in plain Python (the sweep before it moved
+    into numba)."""
+    n = len(H)
+    moves, targets = [], set()
+    for i in range(n):
+        best = None
+        for sgn in (-1, 1):
+            for w in range(1, window + 1):
+                j = i + sgn * w
+                if j < 0 or j >= n:
+                    break
+                excess = H[i] - H[j] - (w * tan_repose + 1.0)
+                if excess <= 0.0:
+                    continue
+                low = min(range(i + sgn, j + sgn, sgn), key=lambda k: (H[k], abs(k - i)))
+                if H[low] <= H[i] - 2 and (best is None or excess > best[0]):
+                    best = (excess, low)
+        if best is not None:
+            moves.append((i, best[1]))
+            targets.add(best[1])
+    return [(i, j) for i, j in moves if i not in targets]
+
+
+def test_slide_plan_matches_the_rule():
+    """The numba sweep plans the same moves as the rule written out, on random rough beds."""
+    from isph_twin.core.sand import _slide_plan
+    rng = np.random.default_rng(5)
+    tan_phi = math.tan(params.PARAMS['sand.repose_angle'].default)
+    for _ in range(200):
+        H = np.cumsum(rng.integers(-3, 4, rng.integers(2, 40))) + 20
+        src, dst = _slide_plan(H.astype(np.int64), tan_phi, 3)
+        assert list(zip(src.tolist(), dst.tolist())) == _slide_plan_reference(H, tan_phi, 3)

@@ -50,7 +50,6 @@ import math
 
 import numba as nb
 import numpy as np
-from scipy import ndimage
 
 from . import sph
 from .kernel import gradw_factor_np
@@ -92,6 +91,86 @@ def sample_velocity(idx, nrm, pos, vel, kind, start, nbr, h, out, wsum):
             out[k, 0] = 0.0
             out[k, 1] = 0.0
         wsum[k] = sw
+
+
+@nb.njit(cache=True)
+def _smoothed_gradient(occ, ix, iz, kx, kz, v):
+    """grad S at the lattice sites (ix[k], iz[k]): v sum_o K(o) S(site + o) over the kernel's
+    offsets o (kx, kz: the gradient kernel on a (2m+1)^2 stencil, centre m), with S = 1 on an
+    occupied site, the edge column's value beyond the side edges (the tank walls), 1 below the
+    bottom row and 0 above the top row."""
+    ncol, nrow = occ.shape
+    m = (kx.shape[0] - 1) // 2
+    gx = np.zeros(ix.shape[0])
+    gz = np.zeros(ix.shape[0])
+    for k in range(ix.shape[0]):
+        sx = 0.0
+        sz = 0.0
+        for a in range(-m, m + 1):
+            c = min(max(ix[k] + a, 0), ncol - 1)
+            for b in range(-m, m + 1):
+                r = iz[k] + b
+                if r < 0:
+                    f = 1.0
+                elif r >= nrow:
+                    f = 0.0
+                elif occ[c, r]:
+                    f = 1.0
+                else:
+                    f = 0.0
+                if f != 0.0:
+                    sx += kx[a + m, b + m]
+                    sz += kz[a + m, b + m]
+        gx[k] = sx * v
+        gz[k] = sz * v
+    return gx, gz
+
+
+@nb.njit(cache=True)
+def _slide_plan(H, tan_repose, window):
+    """One avalanche sweep's moves on column heights H (grains): for each column i the window
+    (1 to ``window`` columns either side) with the largest excess H_i - H_j - (w tan(phi) + 1)
+    > 0 whose lowest column (nearest to i among equals) is at least two grains lower; that
+    column receives i's top grain. Columns that receive a grain give none in the same sweep.
+    Returns (source columns, target columns)."""
+    n = H.shape[0]
+    target = np.full(n, -1, np.int64)
+    for i in range(n):
+        best = -1.0
+        for sgn in (-1, 1):
+            for w in range(1, window + 1):
+                j = i + sgn * w
+                if j < 0 or j >= n:
+                    break
+                excess = H[i] - H[j] - (w * tan_repose + 1.0)
+                if excess <= 0.0:
+                    continue
+                low = i + sgn
+                k = low
+                while k != j:
+                    k += sgn
+                    if H[k] < H[low]:
+                        low = k
+                if H[low] <= H[i] - 2 and (best < 0.0 or excess > best):
+                    best = excess
+                    target[i] = low
+    receives = np.zeros(n, np.bool_)
+    for i in range(n):
+        if target[i] >= 0:
+            receives[target[i]] = True
+    m = 0
+    for i in range(n):
+        if target[i] >= 0 and not receives[i]:
+            m += 1
+    src = np.empty(m, np.int64)
+    dst = np.empty(m, np.int64)
+    m = 0
+    for i in range(n):
+        if target[i] >= 0 and not receives[i]:
+            src[m] = i
+            dst[m] = target[i]
+            m += 1
+    return src, dst
 
 
 def sand_params(cfg):
@@ -142,6 +221,9 @@ class SandBed:
         self.last_ratio = 0.0
         self.max_ratio = 0.0
         self._kernels()
+        # the last occupancy the avalanche sweep found stable: the sweep is skipped while the
+        # bed is unchanged
+        self._stable_occ = None
         occ, _ = self._grid()
         self.h0 = self._heights(occ)
         if not occ.any():
@@ -198,23 +280,18 @@ class SandBed:
         k = np.arange(1, occ.shape[1] + 1)
         return np.max(np.where(occ, k[None, :], 0), axis=1)
 
-    def _gradient(self, occ):
-        """Kernel-smoothed gradient of the sand fraction on the lattice (walls count as sand at
-        the sides and below, the space above the grid as empty)."""
-        m = self._m
-        f = occ.astype(float)
-        f = np.pad(f, ((m, m), (0, 0)), mode='edge')
-        f = np.pad(f, ((0, 0), (m, 0)), mode='constant', constant_values=1.0)
-        f = np.pad(f, ((0, 0), (0, m)), mode='constant', constant_values=0.0)
-        v = self.dx * self.dx
-        gx = ndimage.correlate(f, self._gx, mode='constant', cval=0.0)[m:-m, m:-m] * v
-        gz = ndimage.correlate(f, self._gz, mode='constant', cval=0.0)[m:-m, m:-m] * v
-        return gx, gz
+    def _gradient(self, occ, ix, iz):
+        """Kernel-smoothed gradient of the sand fraction at the sites (ix, iz), walls counting
+        as sand at the sides and below and the space above the lattice as empty
+        (:func:`_smoothed_gradient`)."""
+        return _smoothed_gradient(occ, np.asarray(ix, np.int64), np.asarray(iz, np.int64),
+                                  self._gx, self._gz, self.dx * self.dx)
 
-    def _normal(self, gx, gz, ix, iz):
+    def _normal(self, occ, ix, iz):
         """Outward unit normal and slope theta at sites."""
-        ax = -gx[ix, iz]
-        az = -gz[ix, iz]
+        gx, gz = self._gradient(occ, ix, iz)
+        ax = -gx
+        az = -gz
         a = np.hypot(ax, az)
         flat = a < 1e-12
         a[flat] = 1.0
@@ -280,8 +357,7 @@ class SandBed:
         ix, iz = np.nonzero(surf)
         if ix.size == 0:
             return 0
-        gx, gz = self._gradient(occ)
-        nrm, theta = self._normal(gx, gz, ix, iz)
+        nrm, theta = self._normal(occ, ix, iz)
         idx = site[ix, iz]
         u = np.zeros((idx.size, 2))
         wsum = np.zeros(idx.size)
@@ -354,8 +430,7 @@ class SandBed:
         if not cand.any():
             return 0
         sus, ix, iz = sus[cand], ix[cand], iz[cand]
-        gx, gz = self._gradient(occ)
-        nrm, theta = self._normal(gx, gz, ix, np.maximum(iz - 1, 0))
+        nrm, theta = self._normal(occ, ix, np.maximum(iz - 1, 0))
         _, ubc = self._threshold(nrm, theta, st.vel[sus])
         speed = np.hypot(st.vel[sus, 0], st.vel[sus, 1])
         slow = speed < ubc
@@ -388,6 +463,15 @@ class SandBed:
         return int(ix.size)
 
     def _avalanche(self, occ, site, max_sweeps=20, window=3):
+        if self._stable_occ is not None and np.array_equal(self._stable_occ, occ):
+            return 0                          # nothing changed since the bed was last stable
+        moved, stable = self._slide(occ, site, max_sweeps, window)
+        self._stable_occ = occ.copy() if stable else None
+        return moved
+
+    def _slide(self, occ, site, max_sweeps, window):
+        """Up to ``max_sweeps`` sweeps of moves; returns (grains moved, whether the bed is now
+        within the repose limit or has no possible move left)."""
         st = self.model.state
         moved = 0
         for _ in range(max_sweeps):
@@ -395,30 +479,12 @@ class SandBed:
             # nothing too steep anywhere (the usual case): done, without the column loop
             if not any(np.any(np.abs(H[w:] - H[:-w]) > w * self.tan_repose + 1.0)
                        for w in range(1, window + 1) if w < H.size):
-                break
-            moves = []
-            targets = set()
-            for i in range(self.ncol):
-                best = None
-                for sgn in (-1, 1):
-                    for w in range(1, window + 1):
-                        j = i + sgn * w
-                        if j < 0 or j >= self.ncol:
-                            break
-                        excess = H[i] - H[j] - (w * self.tan_repose + 1.0)
-                        if excess <= 0.0:
-                            continue
-                        span = range(i + sgn, j + sgn, sgn)
-                        low = min(span, key=lambda k: (H[k], abs(k - i)))
-                        if H[low] <= H[i] - 2 and (best is None or excess > best[0]):
-                            best = (excess, low)
-                if best is not None:
-                    moves.append((i, best[1]))
-                    targets.add(best[1])
-            moves = [(i, j) for i, j in moves if i not in targets]
-            if not moves:
-                break
-            for i, j in moves:
+                return moved, True
+            src, dst = _slide_plan(H.astype(np.int64), self.tan_repose, window)
+            if src.size == 0:
+                return moved, True
+            before = moved
+            for i, j in zip(src.tolist(), dst.tolist()):
                 ki, kj = H[i] - 1, H[j]
                 if kj >= self.nrow or ki < 0:
                     continue
@@ -435,7 +501,9 @@ class SandBed:
                 H[i] -= 1
                 H[j] += 1
                 moved += 1
-        return moved
+            if moved == before:
+                return moved, True            # only rock or a full column in the way
+        return moved, False
 
     # ------------------------------------------------------------------ outputs
     def columns(self):
