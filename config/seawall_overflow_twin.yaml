@@ -17,6 +17,7 @@ isph_twin:
       dx: 0.3               # [m]
       dt: 0.0
       dt_max: 0.02
+      cfl: 0.3              # (0.2 elsewhere; see README, "Twin configurations")
     seawall:
       forcing: water_level
       crest_height: 6.0

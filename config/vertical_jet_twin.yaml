@@ -10,8 +10,8 @@ isph_twin:
     solver:
       dx: 0.025             # [m]
       dt: 0.0               # adaptive
-      dt_max: 0.006         # [s]
-      cfl: 0.25
+      dt_max: 0.01          # [s]
+      cfl: 0.3              # (0.2 elsewhere; see README, "Twin configurations")
     vertical_jet:
       nozzle_width: 0.1
       velocity: 0.74

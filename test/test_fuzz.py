@@ -290,6 +290,8 @@ def mutated_bags(draw):
     data = bytearray(_BYTES[src])
     n = len(data)
     for _ in range(draw(st.integers(1, 4))):
+        if not data:
+            break                               # an earlier cut took everything
         how = draw(st.sampled_from(['flip', 'byte', 'length', 'cut', 'splice']))
         pos = draw(st.integers(0, max(0, len(data) - 1)))
         if how == 'flip':

@@ -296,3 +296,12 @@ def test_slide_plan_matches_the_rule():
         H = np.cumsum(rng.integers(-3, 4, rng.integers(2, 40))) + 20
         src, dst = _slide_plan(H.astype(np.int64), tan_phi, 3)
         assert list(zip(src.tolist(), dst.tolist())) == _slide_plan_reference(H, tan_phi, 3)
+
+
+def test_update_refuses_a_stale_neighbour_list():
+    """After particles were removed (an outlet) the step's neighbour list indexes the old
+    arrays: the update says so instead of sampling the wrong particles."""
+    model, bed = _build([10] * NCOL)
+    model.remove_particles((model.state.kind == sph.FLUID) & (model.state.pos[:, 1] > 0.25))
+    with pytest.raises(RuntimeError, match='stale'):
+        bed.update(1e-3)

@@ -123,15 +123,12 @@ class ScourCase:
             return ScourStep(self.idle_interval, True, n_particles=st.n)
         info = self.model.step()
         self._after_step(info.dt)
-        # the outlet takes water out when the PPE hierarchy is rebuilt anyway (after an inflow
-        # row, or every solver.amg_rebuild_every steps): a change of the particle count forces
-        # a rebuild, and water leaving at every step would force one at every step. Water more
-        # than 2 dx beyond the outlet goes at once (it must not reach the domain bounds).
-        if self.model.ppe.needs_rebuild or self._far_outside():
-            w, s = boundaries.remove_outside_counted(self.model, *self.outlet)
-            self.removed_water += w
-            self.bed.exported += s
         counts = self.bed.update(info.dt)
+        # the outlet comes last: the bed update reads the step's neighbour list, whose indices
+        # a removal would shift (the PPE hierarchy follows a removal without a new setup)
+        w, s = boundaries.remove_outside_counted(self.model, *self.outlet)
+        self.removed_water += w
+        self.bed.exported += s
         return ScourStep(info.dt, False, info.ppe_iterations, info.ppe_residual, info.n_surface,
                          info.amg_setup, info.guarded, self.model.state.n, info.timings,
                          info.warnings, counts)
@@ -142,14 +139,6 @@ class ScourCase:
                 'max_ridge': sc['max_ridge'], 'suspended': self.bed.n_suspended(),
                 'sand_grains': self.bed.n_total(), 'drive': self.drive_value(),
                 'flux': self.current_flux(), 'bed_velocity_ratio': self.bed.last_ratio}
-
-    def _far_outside(self):
-        st = self.model.state
-        g = 2.0 * self.model.dx
-        x0, x1, z0, z1 = self.outlet
-        x, z = st.pos[:, 0], st.pos[:, 1]
-        mob = (st.kind == sph.FLUID) | (st.kind == sph.SUSPENDED)
-        return bool(np.any(mob & ((x < x0 - g) | (x > x1 + g) | (z < z0 - g) | (z > z1 + g))))
 
     def geometry(self):
         return [line for _, line in self.geometry_lines]
@@ -350,7 +339,7 @@ class SeawallOverflow(ScourCase):
         st = _state(parts, dx, rho0)
         self.inlet = boundaries.CrestInlet(-wc, zc, dx, columns=3)
         top = zc + 2.0 + 10 * dx
-        m = max(1.0, 20 * dx)        # room beyond the outlet (it takes water out in batches)
+        m = max(1.0, 20 * dx)        # room beyond the outlet (the domain bounds are a check)
         bounds = (-wc - t_wall - m, L + t_wall + m, -Ds - t_wall - 0.1, top + m)
         model = ISPH(st, _model_cfg(cfg), zones=zones, bounds=bounds)
         bed = SandBed(model, cfg, 0.0, -Ds, nl, int(round((Ds + zc) / dx)) + 4)

@@ -170,23 +170,52 @@ def _vcycle(nlev, nsz, noff, ip0, ix0, dv0, c_ip, c_ix, c_dv, c_po, c_eo,
 
 
 @nb.njit(cache=True, parallel=True)
-def _dot(a, b):
+def _dot_p(a, b):
     s = 0.0
     for i in nb.prange(a.shape[0]):
         s += a[i] * b[i]
     return s
 
 
+@nb.njit(cache=True)
+def _dot(a, b):
+    if a.shape[0] >= SERIAL_BELOW:
+        return _dot_p(a, b)
+    s = 0.0
+    for i in range(a.shape[0]):
+        s += a[i] * b[i]
+    return s
+
+
 @nb.njit(cache=True, parallel=True)
-def _axpy_cg(x, r, p, ap, alpha):
+def _axpy_cg_p(x, r, p, ap, alpha):
     for i in nb.prange(x.shape[0]):
         x[i] += alpha * p[i]
         r[i] -= alpha * ap[i]
 
 
+@nb.njit(cache=True)
+def _axpy_cg(x, r, p, ap, alpha):
+    if x.shape[0] >= SERIAL_BELOW:
+        _axpy_cg_p(x, r, p, ap, alpha)
+        return
+    for i in range(x.shape[0]):
+        x[i] += alpha * p[i]
+        r[i] -= alpha * ap[i]
+
+
 @nb.njit(cache=True, parallel=True)
-def _xpby(z, p, beta):
+def _xpby_p(z, p, beta):
     for i in nb.prange(z.shape[0]):
+        p[i] = z[i] + beta * p[i]
+
+
+@nb.njit(cache=True)
+def _xpby(z, p, beta):
+    if z.shape[0] >= SERIAL_BELOW:
+        _xpby_p(z, p, beta)
+        return
+    for i in range(z.shape[0]):
         p[i] = z[i] + beta * p[i]
 
 

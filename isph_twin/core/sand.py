@@ -313,6 +313,10 @@ class SandBed:
         """Apply the bed changes for a step of length ``dt``; returns the counts of this call."""
         st = self.model.state
         start, nbr = self.model._start, self.model._nbr
+        if start.shape[0] - 1 > st.n:
+            # particles were removed since the step: the list's indices no longer match
+            raise RuntimeError('sand bed update after a particle removal: call it before the '
+                               'outlet (the neighbour list of the step is stale)')
         c = dict(detached=0, deposited=0, fallen=0, avalanched=0)
         occ, site = self._grid()
         self._settle(occ, dt)
