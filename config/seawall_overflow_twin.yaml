@@ -1,6 +1,8 @@
 # Twin configuration (the one the node runs on storm bags): the field-scale seawall at a
-# spacing of 0.3 m, which keeps up with real time on 2 cores while water overflows, and idles
-# (skips compute) while the sea is below the crest.
+# spacing of 0.3 m and CFL 0.3, which keeps up with real time on 2 cores while water overflows
+# (README, "Twin configurations"), and idles (skips compute) while the sea is below the crest.
+# The sand is 3.6 m deep: in the 30-s Kamaishi window the scour can reach the bottom, and a
+# maximum scour of 3.6 m then means "at least the whole modelled ground".
 # Field scale: crest 6 m above the landward ground
 # (of the order of the Kamaishi and Taro seawalls overtopped in 2011), 3 m crest, 36 m of
 # landward ground 3.6 m deep. 30 times config/seawall_overflow.yaml in every length

@@ -1,6 +1,6 @@
 # The ROS 2 node's default configuration (`isph-twin node` and `ros2 run isph_twin twin_node`
 # load it when no --params-file is given): the vertical jet at the coarse twin settings of
-# config/vertical_jet_twin.yaml (test/test_node_logic.py checks they agree). About 2,400
+# config/vertical_jet_twin.yaml (test/test_node_logic.py checks they agree). About 2,200
 # particles. Driven live by the `inflow` topic (geometry_msgs/TwistStamped, linear.z < 0),
 # plus the node's own settings. For the seawall, pass --params-file .../config/seawall_overflow_twin.yaml.
 isph_twin:
@@ -17,7 +17,7 @@ isph_twin:
       nozzle_width: 0.1
       velocity: 0.74        # [m/s] until the first inflow sample arrives
       height_ratio: 5.0
-      tank_width: 1.2
+      tank_width: 1.0         # [m] 10 B (config/vertical_jet.yaml: 20 B)
       bed_depth: 0.15
       water_depth: 0.9        # [m]
     node:

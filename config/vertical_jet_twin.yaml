@@ -1,7 +1,9 @@
 # Vertical jet, coarse "twin" configuration meant to keep up with real time on 2 cores:
-# spacing 2.5 cm (4 particles across B = 0.1 m), adaptive time step. Same physics as
-# config/vertical_jet.yaml; coarser, so the velocity next to the bed is sampled further from
-# it (see README, "Scour model"). Driven live by the `inflow` topic in the node.
+# spacing 2.5 cm (4 particles across B = 0.1 m), adaptive time step at CFL 0.3, a 1 m tank
+# (10 B: the wall jets reach the weirs, where config/vertical_jet.yaml's 2 m let them decay).
+# Same physics as config/vertical_jet.yaml; coarser, so the velocity next to the bed is
+# sampled further from it (see README, "Scour model"). Driven live by the `inflow` topic in
+# the node. Real-time factor: README, "Twin configurations".
 isph_twin:
   ros__parameters:
     case: vertical_jet
@@ -16,6 +18,6 @@ isph_twin:
       nozzle_width: 0.1
       velocity: 0.74
       height_ratio: 5.0
-      tank_width: 1.2
+      tank_width: 1.0         # [m] 10 B (config/vertical_jet.yaml: 20 B)
       bed_depth: 0.15
       water_depth: 0.9
