@@ -50,6 +50,37 @@ def test_amgcg_solves_poisson():
     assert it < 30
 
 
+def test_adapted_hierarchy_still_converges():
+    """After AMGCG.adapt (rows dropped along one edge as an outlet does, rows appended as an
+    inlet does) the reused hierarchy still preconditions CG on the new matrix: it reaches 1e-8
+    and agrees with a direct solve, within twice the fresh hierarchy's iterations plus 5 (the
+    rebuild trigger of PressureSolver); measured 19 against 8. (Rows dropped at random all
+    over the grid are not what it is for: 29 iterations.)"""
+    A = _poisson(40)
+    n = A.shape[0]
+    rng = np.random.default_rng(1)
+    gone = np.arange(40) * 40 + 39              # the last column of the grid: the outlet side
+    gone = np.concatenate([gone, gone[rng.choice(40, 20, replace=False)] - 1])
+    keep = np.setdiff1d(np.arange(n), gone)
+    B = A[keep][:, keep]
+    m = 40                                   # new rows: a chain coupled to the last kept rows
+    C = sp.diags([-1.0, 4.0, -1.0], [-1, 0, 1], shape=(m, m))
+    link = sp.csr_matrix((-np.ones(m), (np.arange(m), np.arange(B.shape[0] - m, B.shape[0]))),
+                         shape=(m, B.shape[0]))
+    A2 = sp.bmat([[B, link.T], [link, C]], format='csr')
+    b = rng.normal(size=A2.shape[0])
+    h = AMGCG(A)
+    h.adapt(keep, m)
+    x, it, res = h.solve(A2, b, np.zeros_like(b), 1e-8, 300)
+    assert res <= 1e-8
+    xd = spla.spsolve(A2.tocsc(), b)
+    assert np.linalg.norm(x - xd) / np.linalg.norm(xd) < 1e-6
+    _, it_fresh, _ = AMGCG(A2).solve(A2, b, np.zeros_like(b), 1e-8, 300)
+    assert it <= 2 * it_fresh + 5, (it, it_fresh)
+    with pytest.raises(ValueError, match='differs'):
+        h.solve(A, np.ones(n), np.zeros(n), 1e-8, 10)
+
+
 def test_iterations_flat_in_n():
     """Multigrid preconditioning keeps the iteration count nearly flat in N: from a 0.2 m to a
     0.6 m tank at the same spacing (9x the unknowns), iterations to 1e-6 grow by at most 50 %
