@@ -11,8 +11,8 @@ isph_twin:
     solver:
       dx: 0.025             # [m]
       dt: 0.0               # adaptive
-      dt_max: 0.01          # [s]
-      cfl: 0.3              # (0.2 elsewhere; see README, "Twin configurations")
+      dt_max: 0.012         # [s]
+      cfl: 0.35             # (0.2 elsewhere; see README, "Twin configurations")
     vertical_jet:
       nozzle_width: 0.1
       velocity: 0.74        # [m/s] until the first inflow sample arrives
