@@ -81,6 +81,18 @@ def test_adapted_hierarchy_still_converges():
         h.solve(A, np.ones(n), np.zeros(n), 1e-8, 10)
 
 
+def test_adapt_of_a_one_level_hierarchy_means_a_new_setup():
+    """Below max_coarse rows the hierarchy is one dense level, which cannot follow a change of
+    size: PressureSolver.adapt then asks for a new setup instead."""
+    A = _poisson(10)
+    solver = ppe.PressureSolver('rs_numba', 1e-8, 100, 20)
+    b = np.ones(A.shape[0])
+    solver.solve(A, b, np.zeros_like(b))
+    assert solver._ml.nlev == 1 and not solver.needs_rebuild
+    solver.adapt(np.arange(A.shape[0] - 3), 0)
+    assert solver.needs_rebuild
+
+
 def test_iterations_flat_in_n():
     """Multigrid preconditioning keeps the iteration count nearly flat in N: from a 0.2 m to a
     0.6 m tank at the same spacing (9x the unknowns), iterations to 1e-6 grow by at most 50 %

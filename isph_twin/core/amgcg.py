@@ -274,6 +274,15 @@ def _pack(mats):
     return ip, ix, dv, po, eo
 
 
+def _unpack(pack, k, rows, cols):
+    """Matrix ``k`` of a :func:`_pack` as CSR of shape (rows, cols)."""
+    ip, ix, dv, po, eo = pack
+    indptr = ip[po[k]:po[k] + rows + 1].astype(np.int64)
+    nnz = int(indptr[-1])
+    return sp.csr_matrix((dv[eo[k]:eo[k] + nnz], ix[eo[k]:eo[k] + nnz].astype(np.int64), indptr),
+                         shape=(int(rows), int(cols)))
+
+
 def _coarse_inverse(A):
     """Dense (pseudo-)inverse of the coarsest level. Rows without off-diagonal entries
     (identity rows of walls and of water cut off from the rest, which Ruge-Stueben never
@@ -318,15 +327,13 @@ class AMGCG:
         self.nu = int(nu)
         self.nsz = np.array([L.A.shape[0] for L in lv], np.int64)
         self.noff = np.concatenate([[0], np.cumsum(self.nsz)[:-1]]).astype(np.int64)
-        self._coarse = [sp.csr_matrix(L.A) for L in lv[1:]]
-        self._P = [sp.csr_matrix(L.P) for L in lv[:-1]]
-        self._R = [sp.csr_matrix(L.P.T) for L in lv[:-1]]
+        coarse = [sp.csr_matrix(L.A) for L in lv[1:]]
         self.cinv = np.ascontiguousarray(_coarse_inverse(lv[-1].A))
-        self.p_pack = _pack(self._P)
-        self.r_pack = _pack(self._R)
-        self.c_pack = _pack(self._coarse)
+        self.p_pack = _pack([sp.csr_matrix(L.P) for L in lv[:-1]])
+        self.r_pack = _pack([sp.csr_matrix(L.P.T) for L in lv[:-1]])
+        self.c_pack = _pack(coarse)
         self.dinv = np.zeros(int(self.nsz.sum()))
-        for k, L in enumerate(self._coarse, start=1):
+        for k, L in enumerate(coarse, start=1):
             o = self.noff[k]
             self.dinv[o:o + self.nsz[k]] = 1.0 / L.diagonal()
 
@@ -336,21 +343,27 @@ class AMGCG:
         Interpolation loses the dropped rows and gets zero rows for the new ones (those are
         reached by the Jacobi smoothing of the finest level alone); the coarse levels stay.
         The V-cycle stays symmetric positive definite, so CG still applies; it converges a
-        little more slowly until the next setup."""
+        little more slowly until the next setup. Works from the packed arrays alone (a
+        hierarchy restored from a checkpoint adapts the same way). Returns False, changing
+        nothing, when there is no coarse level to keep (the only level is the dense one)."""
+        if self.nlev < 2:
+            return False
         keep = np.asarray(keep, np.int64)
-        P = self._P[0][keep]
+        P = [_unpack(self.p_pack, k, self.nsz[k], self.nsz[k + 1]) for k in range(self.nlev - 1)]
+        R = [_unpack(self.r_pack, k, self.nsz[k + 1], self.nsz[k]) for k in range(self.nlev - 1)]
+        P0 = P[0][keep]
         if added:
-            P = sp.vstack([P, sp.csr_matrix((int(added), P.shape[1]))], format='csr')
-        P = sp.csr_matrix(P)
-        self._P[0] = P
-        self._R[0] = sp.csr_matrix(P.T)
+            P0 = sp.vstack([P0, sp.csr_matrix((int(added), P0.shape[1]))], format='csr')
+        P[0] = sp.csr_matrix(P0)
+        R[0] = sp.csr_matrix(P[0].T)
         n_old = int(self.nsz[0])
         self.nsz = self.nsz.copy()
         self.nsz[0] = keep.size + int(added)
         self.noff = np.concatenate([[0], np.cumsum(self.nsz)[:-1]]).astype(np.int64)
         self.dinv = np.concatenate([np.zeros(self.nsz[0]), self.dinv[n_old:]])
-        self.p_pack = _pack(self._P)
-        self.r_pack = _pack(self._R)
+        self.p_pack = _pack(P)
+        self.r_pack = _pack(R)
+        return True
 
     def solve(self, A, b, x0, tol, maxiter):
         """Return ``(x, iterations, relative residual)`` for the current matrix A (same size

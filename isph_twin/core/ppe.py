@@ -43,9 +43,8 @@ class PressureSolver:
         """The particle set changed: rows ``keep`` of the old matrix remain (in that order) and
         ``added`` rows follow. The numba multigrid follows without a new setup
         (:meth:`AMGCG.adapt`); the other methods set up again at the next solve."""
-        if self.method == 'rs_numba' and self._ml is not None:
-            self._ml.adapt(keep, added)
-        else:
+        if not (self.method == 'rs_numba' and self._ml is not None
+                and self._ml.adapt(keep, added)):
             self.invalidate()
 
     @property
