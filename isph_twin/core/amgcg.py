@@ -283,6 +283,19 @@ def _unpack(pack, k, rows, cols):
                          shape=(int(rows), int(cols)))
 
 
+def _replace_first(pack, m):
+    """The :func:`_pack` ``pack`` with its first matrix replaced by CSR ``m`` (the others'
+    arrays are reused as they are)."""
+    ip, ix, dv, po, eo = pack
+    n_ip, n_nz = (int(po[1]), int(eo[1])) if po.size > 1 else (ip.size, ix.size)
+    ip = np.concatenate([m.indptr.astype(np.uint64), ip[n_ip:]])
+    ix = np.concatenate([m.indices.astype(np.uint32), ix[n_nz:]])
+    dv = np.concatenate([m.data.astype(np.float64), dv[n_nz:]])
+    po = np.concatenate([[0], po[1:] - n_ip + m.indptr.size]).astype(np.int64)
+    eo = np.concatenate([[0], eo[1:] - n_nz + m.nnz]).astype(np.int64)
+    return ip, ix, dv, po, eo
+
+
 def _coarse_inverse(A):
     """Dense (pseudo-)inverse of the coarsest level. Rows without off-diagonal entries
     (identity rows of walls and of water cut off from the rest, which Ruge-Stueben never
@@ -349,20 +362,17 @@ class AMGCG:
         if self.nlev < 2:
             return False
         keep = np.asarray(keep, np.int64)
-        P = [_unpack(self.p_pack, k, self.nsz[k], self.nsz[k + 1]) for k in range(self.nlev - 1)]
-        R = [_unpack(self.r_pack, k, self.nsz[k + 1], self.nsz[k]) for k in range(self.nlev - 1)]
-        P0 = P[0][keep]
+        P0 = _unpack(self.p_pack, 0, self.nsz[0], self.nsz[1])[keep]
         if added:
             P0 = sp.vstack([P0, sp.csr_matrix((int(added), P0.shape[1]))], format='csr')
-        P[0] = sp.csr_matrix(P0)
-        R[0] = sp.csr_matrix(P[0].T)
+        P0 = sp.csr_matrix(P0)
         n_old = int(self.nsz[0])
         self.nsz = self.nsz.copy()
         self.nsz[0] = keep.size + int(added)
         self.noff = np.concatenate([[0], np.cumsum(self.nsz)[:-1]]).astype(np.int64)
         self.dinv = np.concatenate([np.zeros(self.nsz[0]), self.dinv[n_old:]])
-        self.p_pack = _pack(P)
-        self.r_pack = _pack(R)
+        self.p_pack = _replace_first(self.p_pack, P0)
+        self.r_pack = _replace_first(self.r_pack, sp.csr_matrix(P0.T))
         return True
 
     def solve(self, A, b, x0, tol, maxiter):
