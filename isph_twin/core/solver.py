@@ -96,8 +96,10 @@ class State:
                 np.concatenate([old, new[name].astype(old.dtype)])))
 
     def remove(self, mask):
-        """Drop the particles where ``mask`` is true."""
-        self.permute(np.nonzero(~np.asarray(mask, bool))[0])
+        """Drop the particles where ``mask`` is true; returns the indices kept (in order)."""
+        keep = np.nonzero(~np.asarray(mask, bool))[0]
+        self.permute(keep)
+        return keep
 
 
 @dataclass
@@ -238,11 +240,8 @@ class ISPH:
 
     def remove_particles(self, mask):
         """Take particles out (outflow); the PPE hierarchy follows them."""
-        mask = np.asarray(mask, bool)
         if np.any(mask):
-            keep = np.nonzero(~mask)[0]
-            self.state.permute(keep)
-            self._resized(keep, 0)
+            self._resized(self.state.remove(mask), 0)
 
     def _resized(self, keep=None, added=0):
         """The particle arrays changed size: new work arrays; the PPE hierarchy adapts to the
