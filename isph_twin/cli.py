@@ -15,7 +15,7 @@ from . import params
 
 PROG = 'isph-twin'
 CASE_NAMES = tuple(params.PARAMS['case'].choices)
-EXIT_OK, EXIT_DIVERGED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_DIVERGED, EXIT_USAGE, EXIT_DEGRADED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
 CONFIG_SEARCH = ('config/CASE.yaml of the source tree (when run from a checkout), else '
                  'share/isph_twin/config/CASE.yaml of the installed package (ament index, '
@@ -187,6 +187,9 @@ def cmd_run(args):
     if summary['status'] == 'interrupted':
         print(f'{PROG}: {summary["message"]}', file=sys.stderr)
         return EXIT_INTERRUPTED
+    if summary['status'] == 'degraded':
+        print(f'{PROG}: simulation degraded: {summary["message"]}', file=sys.stderr)
+        return EXIT_DEGRADED
     return EXIT_OK
 
 

@@ -305,6 +305,7 @@ class Runner:
         self.ppe_residual = float('nan')
         self.n_particles = len(twin.particles()['kind'])
         self.max_depth = float('nan')
+        self.checks = self._new_checks()
         self.accepted = 0
         self.rejected = 0
         self.rejected_by = collections.Counter()
@@ -407,6 +408,11 @@ class Runner:
             if s['node.input_timeout'] > 0 and age > s['node.input_timeout']:
                 level = 'WARN'
                 notes.append(f'no {self.kind} for {age:.1f} s (holding the last value)')
+        checks = self.checks
+        if checks.state != 'ok':
+            if level == 'OK':
+                level = 'WARN'
+            notes.append('degraded: ' + '; '.join(checks.reasons))
         if new_rejections:
             if level == 'OK':
                 level = 'WARN'
@@ -442,6 +448,10 @@ class Runner:
             ('model_warnings', self.model_warnings),
             ('last_model_warning', self.last_model_warning),
             ('error', error),
+            ('water_checks', checks.state),
+            ('water_checks_reasons', '; '.join(checks.reasons)),
+            ('wall_crossings', checks.wall_crossings),
+            ('wall_guard_corrections', checks.guard_corrections),
         ])
         for kind, (stamp, vals) in sorted(recorded.items()):
             values[f'recorded_{kind}'] = _values_text(vals)
@@ -563,6 +573,8 @@ class Runner:
                 self.ppe_residual = float(rep.ppe_residual)
             self.n_particles = int(rep.n_particles)
         self.series.prune(self.stamp_ns())
+        if not rep.idle:
+            self._warn_checks(self.checks.check_step(rep, self.sim_t))
         if rep.warnings:
             self.model_warnings += len(rep.warnings)
             self.last_model_warning = str(rep.warnings[-1])
@@ -703,8 +715,17 @@ class Runner:
             self.steps = self.idle_steps = 0
             self.busy_s = 0.0
             self._prev_report = None
+            self.checks = self._new_checks()
         self._log.info(f'reset: model time 0 is stamp {self.t0_ns / NS_PER_S:.9f} s')
         self.start_outputs()
+
+    def _new_checks(self):
+        from .core.health import WaterChecks
+        return WaterChecks(getattr(getattr(self.tw, 'case', None), 'limits', ()))
+
+    def _warn_checks(self, found):
+        for msg in found:
+            self._log.warning(f'state check failed: {msg}; the twin is degraded until ~/reset')
 
     def _due(self, topic, rate, now, force):
         if rate <= 0.0:
@@ -722,6 +743,9 @@ class Runner:
         if self._due('scour', s['node.scour_rate'], now, force):
             sc = self.tw.scour()
             self.max_depth = float(sc['max_depth'])
+            case = getattr(self.tw, 'case', None)
+            if self.steps and hasattr(case, 'observe'):
+                self._warn_checks(self.checks.check_row(case.observe(), self.sim_t))
             self._sink.publish_scour(stamp, sc)
             self.published['scour'] += 1
         if self._due('bed_profile', s['node.bed_profile_rate'], now, force):

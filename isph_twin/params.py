@@ -120,6 +120,10 @@ PARAMS = {p.name: p for p in [
     _p('solver.shifting', '-', 2.0,
        'Particle-shifting coefficient A of D = A h |v| dt (Lind et al. 2012, Skillen et al. '
        '2013); 0 switches shifting off.', 0.0, 20.0),
+    _p('solver.shifting_floor', '-', 0.05,
+       'Speed floor of the shifting coefficient as a fraction of sqrt(g h): D = A h '
+       'max(|v|, floor sqrt(g h)) dt, so that shifting keeps water at rest regular (0: D '
+       'vanishes with |v|, as Skillen et al. 2013).', 0.0, 1.0),
     _p('solver.clamp_negative_pressure', '-', True,
        'Set negative PPE pressures to zero before the corrector (free-surface flows; as MPS '
        'does). Switch off for closed or periodic flows.'),

@@ -54,8 +54,8 @@ TOPIC_OF = {'water_level': '/water_level', 'inflow': '/inflow'}
 BAG_RECORD = 'isph_twin_bag'             # provenance record of this project's storm bags
 SOURCE_RECORD = 'isph_twin_source_bag'
 RUN_RECORD = 'isph_twin_run'
-LEVELS = {'running': 'OK', 'ok': 'OK', 'interrupted': 'WARN', 'diverged': 'ERROR',
-          'failed': 'ERROR'}
+LEVELS = {'running': 'OK', 'ok': 'OK', 'interrupted': 'WARN', 'degraded': 'WARN',
+          'diverged': 'ERROR', 'failed': 'ERROR'}
 
 
 def driving_kind(cfg):
@@ -352,7 +352,8 @@ class McapSink:
             self.moved = False
         else:
             self.clouds_skipped += 1
-        self._diagnostics(case, row, 'running', hdr, ns)
+        ok = row.get('water_checks_ok', 1.0) == 1.0
+        self._diagnostics(case, row, 'running' if ok else 'degraded', hdr, ns)
 
     def end(self, case, row, status):
         from . import ros_conv

@@ -170,9 +170,12 @@ def run_case(cfg, out_dir=None, duration=None, progress=True, forcing=None, sink
 
     Records ``case.observe(model)`` with t, step, dt, PPE iterations/residual and wall-clock time
     every ``cfg['output_interval']`` of simulated time (and at the start and the end). Writes the
-    outputs into ``out_dir`` when given. Returns the summary dict; its ``status`` is ``'ok'``,
-    ``'diverged'`` (``SimulationDiverged``; ``message`` says why), ``'failed'`` (out of memory,
-    usually particles that left the domain) or ``'interrupted'`` (Ctrl-C).
+    outputs into ``out_dir`` when given. Returns the summary dict; its ``status`` is ``'ok'``
+    (the run completed and the case's state checks held, :mod:`isph_twin.core.health`),
+    ``'degraded'`` (it completed, but a check broke: the state stopped being water; ``message``
+    and ``checks`` say which and when), ``'diverged'`` (``SimulationDiverged``; ``message``
+    says why), ``'failed'`` (out of memory, usually particles that left the domain) or
+    ``'interrupted'`` (Ctrl-C).
     Raises :class:`ConfigError` for a configuration that cannot be built.
 
     Scour cases (vertical_jet, seawall_overflow) step through the case (inflow, outlet, bed)
@@ -244,6 +247,12 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
 
     warns = _Warnings(echo)
     sinks.echo = echo
+    from .core.health import WaterChecks
+    checks = WaterChecks(getattr(case, 'limits', ()))
+
+    def check(found):
+        for msg in found:
+            echo(f'state check failed: {msg}; the run will end as degraded')
     series = []
     iters, residuals, dts = [], [], []
     timings = {}
@@ -268,6 +277,9 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
         row.update(last)
         row['particles_outside'] = model.particles_outside()
         row.update({k: float(v) for k, v in case.observe(model).items()})
+        if st.step > 0:
+            check(checks.check_row(row, st.t))
+        row['water_checks_ok'] = float(checks.state == 'ok')
         series.append(row)
         if live is not None:
             live.add(row)
@@ -301,6 +313,8 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
             for k, v in info.timings.items():
                 timings[k] = timings.get(k, 0.0) + v
             warns.add(info.warnings, st.step, st.t)
+            if not getattr(info, 'idle', False):
+                check(checks.check_step(info, st.t))
             if tw is not None:
                 tw.steps += 1
                 tw.idle_steps += bool(getattr(info, 'idle', False))
@@ -348,6 +362,10 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
             ck.save()
         except CheckpointError as e:
             echo(f'final checkpoint not written: {e}')
+    if status == 'ok' and checks.state != 'ok':
+        status = 'degraded'
+        message = 'the state stopped being water: ' + '; '.join(checks.reasons)
+        echo(f'status degraded: {message}')
     sinks.call('end', case, series[-1], status)
 
     steps = len(iters)
@@ -380,6 +398,7 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
         'amg_setups': amg_setups,
         'particles_outside': series[-1].get('particles_outside', 0),
         'warnings': warns.summary(),
+        'checks': checks.report(),
         'final': final,
         'case_info': case.info,
         'config': cfg,

@@ -8,6 +8,7 @@ import numpy as np
 
 from ..core import geometry as geo
 from ..core import sph
+from ..core.health import Limit
 from ..core.solver import ISPH
 
 
@@ -19,6 +20,7 @@ class Case:
     model: ISPH
     observe: object                      # callable(model) -> dict of scalars
     info: dict = field(default_factory=dict)
+    limits: list = field(default_factory=list)   # health.Limit on observe()'s scalars
 
     @property
     def state(self):
@@ -46,15 +48,30 @@ def hydrostatic(cfg):
         z = s.pos[f, 1]
         x = s.pos[f, 0]
         inner = (x > 3 * dx) & (x < w - 3 * dx) & (z > 3 * dx) & (z < hgt - 3 * dx)
-        err = s.p[f][inner] - rho_g * (hgt - z[inner])
+        err = np.abs(s.p[f][inner] - rho_g * (hgt - z[inner])) / (rho_g * hgt)
+        # the water's level (its volume over the fixed width): the mean height of the top
+        # row, i.e. of the highest ncol particles, plus half a spacing
+        level = float(np.mean(np.sort(z)[-ncol:])) + 0.5 * dx
         return {
             'max_speed': float(np.hypot(*s.vel[f].T).max()),
-            'pressure_error_max': float(np.abs(err).max() / (rho_g * hgt)),
-            'pressure_error_rms': float(np.sqrt(np.mean(err ** 2)) / (rho_g * hgt)),
+            'pressure_error_max': float(err.max()) if err.size else float('nan'),
+            'pressure_error_rms': float(np.sqrt(np.mean(err ** 2))) if err.size else float('nan'),
+            'pressure_error_p95': float(np.percentile(err, 95)) if err.size else float('nan'),
             'surface_z': float(z.max()),
+            'volume_error': level / hgt - 1.0,
         }
 
-    return Case('hydrostatic', model, observe, {'depth': hgt, 'width': w, 'dx': dx})
+    ncol = max(1, int(round(w / dx)))
+    vref = math.sqrt(cfg['solver.gravity'] * hgt)
+    # from a quarter of sqrt(H/g) on: the first steps build the pressure from p = 0
+    settle = 0.25 * math.sqrt(hgt / cfg['solver.gravity']) if cfg['solver.gravity'] > 0 else 0.0
+    limits = [
+        Limit('max_speed', 0.005 * vref, what='still water: 0.5 % of sqrt(g H)', after=settle),
+        Limit('pressure_error_p95', 0.01, what='95th percentile of |p - rho0 g (H - z)| more '
+              'than 3 dx from the walls and the surface, in units of rho0 g H', after=settle),
+        Limit('volume_error', 0.005, -0.005, what='level / H - 1', after=settle),
+    ]
+    return Case('hydrostatic', model, observe, {'depth': hgt, 'width': w, 'dx': dx}, limits)
 
 
 def dam_break(cfg):
@@ -83,10 +100,28 @@ def dam_break(cfg):
         left = x < 2.0 * dx
         col = (z[left].max() if left.any() else 0.0) + 0.5 * dx
         return {'T': s.t * tscale, 'front': front / a, 'column': col / a,
-                'max_speed': float(np.hypot(*s.vel[f].T).max())}
+                'max_speed': float(np.hypot(*s.vel[f].T).max()),
+                'energy_ratio': mechanical_energy(s, grav) / e0}
 
+    grav = cfg['solver.gravity']
+    e0 = mechanical_energy(st, grav)
+    limits = [
+        Limit('energy_ratio', 1.01, what='kinetic + potential energy of the water over its '
+              'initial value: the flow has no energy source'),
+        Limit('max_speed', 2.0 * math.sqrt(2.0 * grav * hgt),
+              what='twice the free-fall speed from the column height'),
+    ]
     return Case('dam_break', model, observe,
-                {'a': a, 'height': hgt, 'tank_length': length, 'dx': dx, 'tscale': tscale})
+                {'a': a, 'height': hgt, 'tank_length': length, 'dx': dx, 'tscale': tscale},
+                limits)
+
+
+def mechanical_energy(state, gravity):
+    """Kinetic plus potential energy of the water per unit width [J/m], z measured from 0."""
+    f = state.kind == sph.FLUID
+    m = state.mass[f]
+    v2 = np.sum(state.vel[f] ** 2, axis=1)
+    return float(np.sum(m * (0.5 * v2 + gravity * state.pos[f, 1])))
 
 
 def _channel(cfg, length, gap):

@@ -17,6 +17,7 @@ import numpy as np
 from ..core import boundaries
 from ..core import geometry as geo
 from ..core import sph
+from ..core.health import Limit
 from ..core.sand import SandBed
 from ..core.solver import ISPH
 from ..core.solver import State
@@ -37,6 +38,7 @@ class ScourStep:
     timings: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
     bed: dict = field(default_factory=dict)
+    crossed: int = 0
 
 
 def _model_cfg(cfg):
@@ -131,11 +133,22 @@ class ScourCase:
         self.bed.exported += s
         return ScourStep(info.dt, False, info.ppe_iterations, info.ppe_residual, info.n_surface,
                          info.amg_setup, info.guarded, self.model.state.n, info.timings,
-                         info.warnings, counts)
+                         info.warnings, counts, info.crossed)
+
+    @property
+    def limits(self):
+        """What water in this case cannot do (:mod:`isph_twin.core.health`): move faster than
+        twice the free-fall speed over the height of the domain box."""
+        b = self.model.bounds
+        g = abs(self.model.gz)
+        bound = 2.0 * math.sqrt(2.0 * g * (b[3] - b[2])) if b is not None and g > 0 else math.inf
+        return [Limit('max_speed', bound,
+                      what='twice the free-fall speed over the height of the domain')]
 
     def observe(self, model=None):
         sc = self.bed.scour()
-        return {'max_depth': sc['max_depth'], 'x_at_max': sc['x_at_max'],
+        return {'max_speed': sph.max_speed(self.state.vel, self.state.kind),
+                'max_depth': sc['max_depth'], 'x_at_max': sc['x_at_max'],
                 'max_ridge': sc['max_ridge'], 'suspended': self.bed.n_suspended(),
                 'sand_grains': self.bed.n_total(), 'drive': self.drive_value(),
                 'flux': self.current_flux(), 'bed_velocity_ratio': self.bed.last_ratio}

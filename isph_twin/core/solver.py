@@ -109,9 +109,10 @@ class StepInfo:
     ppe_residual: float
     n_surface: int
     amg_setup: bool
-    guarded: int = 0
+    guarded: int = 0          # particles the wall guard moved back in front of a face
     timings: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
+    crossed: int = 0          # among them, particles found behind a face (a wall crossing)
 
 
 def _cfg(cfg, name):
@@ -146,6 +147,10 @@ class ISPH:
         self.noslip = _cfg(cfg, 'solver.wall_bc') == 'no_slip'
         self.clamp = bool(_cfg(cfg, 'solver.clamp_negative_pressure'))
         self.shifting = float(_cfg(cfg, 'solver.shifting'))
+        # speed floor of the shifting coefficient, a fraction of sqrt(g h)
+        self.shift_floor = float(cfg.get('solver.shifting_floor', 0.0)) * math.sqrt(
+            math.hypot(float(cfg['solver.gravity']), float(cfg['solver.body_force_x']))
+            * self.h)
         self.surface_offset = bool(_cfg(cfg, 'solver.surface_offset'))
         self.dt_fixed = float(_cfg(cfg, 'solver.dt'))
         self.cfl = float(_cfg(cfg, 'solver.cfl'))
@@ -334,10 +339,13 @@ class ISPH:
         if self.shifting > 0.0:
             sph.shift_particles(st.pos, st.vel, st.kind, st.mass, start, nbr, self.status, self.h,
                                 self.px, self.x0, self.rho0, dt, self.shifting, self.dx,
-                                self.shift)
-        guarded = sph.wall_guard(st.pos, st.vel, st.kind, start, nbr, self.nrm, self.dx,
-                                 0.25 * self.dx, self.px)
-        if guarded:
+                                self.shift, self.shift_floor)
+        guarded, crossed = sph.wall_guard(st.pos, st.vel, st.kind, start, nbr, self.nrm,
+                                          self.dx, 0.25 * self.dx, self.px)
+        if crossed:
+            warnings.append(f'{crossed} particle(s) had crossed a wall face; the wall guard '
+                            'moved them back')
+        elif guarded:
             warnings.append(f'wall guard moved {guarded} particles back in front of a wall')
         if self.has_bed:
             self.bed_guarded = sph.bed_guard(st.pos, st.vel, st.kind, start, nbr,
@@ -349,7 +357,8 @@ class ISPH:
         tm['rest'] = time.perf_counter() - t3
         if res > self.ppe.tol * 10:
             warnings.append(f'PPE did not converge: residual {res:.2e} after {iters} iterations')
-        return StepInfo(dt, iters, res, int(n_surf), did_setup, int(guarded), tm, warnings)
+        return StepInfo(dt, iters, res, int(n_surf), did_setup, int(guarded), tm, warnings,
+                        int(crossed))
 
     def _normals(self, start, nbr):
         """Wall normals: the static ones of the geometry; estimated from the water for walls

@@ -549,17 +549,21 @@ def surface_pressure(pos, kind, mass, start, nbr, status, h, px, rho0, grav, dx0
 
 @nb.njit(cache=True, parallel=True)
 def shift_particles(pos, vel, kind, mass, start, nbr, status, h, px, x0, rho0, dt, coef, dx0,
-                    shift):
+                    shift, vfloor=0.0):
     """Fickian particle shifting (Lind, Xu, Stansby & Rogers 2012, J. Comput. Phys. 231, 1499;
     diffusion coefficient of Skillen, Lind, Stansby & Rogers 2013, CMAME 265, 163):
 
-        dr_i = -D grad C_i,   grad C_i = sum_j V_j grad_i W_ij,   D = coef h |v_i| dt,
+        dr_i = -D grad C_i,   grad C_i = sum_j V_j grad_i W_ij,   D = coef h max(|v_i|, vfloor) dt,
 
     which moves particles from crowded to sparse regions and so stops the streamwise clustering
-    and the voids that otherwise open in ISPH flows. On free-surface (Dirichlet) particles only
-    the component tangential to the surface (normal -grad C / |grad C|) is kept, so the surface
-    does not diffuse. The shift is capped at dx0/5 per step; walls take part in grad C (they keep
-    particles off), but do not move. Writes ``shift`` and applies it to ``pos``."""
+    and the voids that otherwise open in ISPH flows. The speed floor ``vfloor`` keeps shifting
+    at work where the water is (nearly) at rest: with D proportional to |v| alone a still state
+    that has become disordered is never repaired (in the 0.4 m still tank at dt = 2 ms the
+    floor 0.05 sqrt(g h) moves the onset of the surface instability from 1.5 s to about 9 s,
+    docs/STABILITY.md). On free-surface (Dirichlet) particles only the component tangential to
+    the surface (normal -grad C / |grad C|) is kept, so the surface does not diffuse. The shift
+    is capped at dx0/5 per step; walls take part in grad C (they keep particles off), but do
+    not move. Writes ``shift`` and applies it to ``pos``."""
     n = pos.shape[0]
     periodic = px > 0.0
     cap = 0.2 * dx0
@@ -585,7 +589,7 @@ def shift_particles(pos, vel, kind, mass, start, nbr, status, h, px, x0, rho0, d
                 d = gx * nx + gz * nz
                 gx -= d * nx
                 gz -= d * nz
-        dcoef = coef * h * math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2) * dt
+        dcoef = coef * h * max(math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2), vfloor) * dt
         sx = -dcoef * gx
         sz = -dcoef * gz
         m = math.sqrt(sx * sx + sz * sz)
@@ -609,12 +613,17 @@ def wall_guard(pos, vel, kind, start, nbr, nrm, dx, gap, px):
     A wall particle j with normal n_j (into the wall) has its face dx/2 in front of it, so the
     distance of particle i from that face is d = n_j . (r_j - r_i) - dx/2. Where d < gap, i is
     moved back along -n_j to d = gap and its velocity component into the wall is removed
-    (an inelastic collision, as in the MPS collision model of Koshizuka's group). Returns the
-    number of particles corrected; with a healthy pressure field it stays near zero.
+    (an inelastic collision, as in the MPS collision model of Koshizuka's group). Returns
+    ``(corrected, crossed)``: the number of particles moved back, and among them those found
+    more than half a spacing behind a face (d < -dx/2: the particle centre had reached the
+    first layer of wall particles, a wall crossing; slightly negative d also occurs in front of
+    the diagonal normals of corner particles, e.g. at a nozzle lip, and is not counted). With a
+    healthy pressure field both stay near zero.
     """
     n = pos.shape[0]
     periodic = px > 0.0
     hits = np.zeros(n, np.int64)
+    behind = np.zeros(n, np.int64)
     for i in nb.prange(n):
         if not _is_mobile(kind[i]):
             continue
@@ -651,7 +660,9 @@ def wall_guard(pos, vel, kind, start, nbr, nrm, dx, gap, px):
                 vel[i, 0] -= vn * bx
                 vel[i, 1] -= vn * bz
             hits[i] = 1
-    return hits.sum()
+            if worst < -0.5 * dx:
+                behind[i] = 1
+    return hits.sum(), behind.sum()
 
 
 @nb.njit(cache=True, parallel=True)
