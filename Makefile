@@ -30,13 +30,16 @@ setup:
 test: setup
 	$(RUN_ENV) $(PY) -m pytest -q test
 
+# isph-twin run exits 3 when the run completed but its state checks broke ("degraded", printed
+# and in summary.json): the demos still count as run; any other failure stops make.
 demo: setup
 	$(RUN_ENV) $(VENV)/bin/isph-twin run seawall_overflow \
 		--config config/seawall_overflow_twin.yaml --bag bags/kamaishi_2011 $(DEMO_WINDOW) \
-		--mcap out/kamaishi/mcap --rerun out/kamaishi/run.rrd --out out/kamaishi
+		--mcap out/kamaishi/mcap --rerun out/kamaishi/run.rrd --out out/kamaishi \
+		|| [ $$? -eq 3 ]
 
 demo-dam-break: setup
-	$(RUN_ENV) $(VENV)/bin/isph-twin run dam_break --out out/dam_break
+	$(RUN_ENV) $(VENV)/bin/isph-twin run dam_break --out out/dam_break || [ $$? -eq 3 ]
 
 main-job: setup
 	$(RUN_ENV) $(PY) scripts/main_job.py --out out/main_job $(MAIN_JOB_WINDOW)
