@@ -6,11 +6,15 @@ far wall has no wall crossing and no energy gain.
 """
 
 import math
+import os
 
+from isph_twin import params
 from isph_twin.core.health import Limit
 from isph_twin.core.health import WaterChecks
 from isph_twin.core.solver import StepInfo
 from isph_twin.runner import run_case
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def test_limit_bounds():
@@ -53,12 +57,13 @@ def test_wall_crossings_degrade():
     assert ch.report()['checks']['wall_crossings']['worst'] == 1
 
 
-def test_still_tank_holds_its_checks():
-    """The shipped hydrostatic tank (H = 0.4 m, dx = 1 cm, 1,600 water particles) for 3 s:
-    maximum speed <= 0.5 % of sqrt(gH), pressure error p95 <= 1 % of rho0 g H, level within
-    0.5 %: status ok, no wall crossing, the wall guard never needed."""
-    s = run_case({'case': 'hydrostatic', 'duration': 3.0, 'output_interval': 0.1},
-                 progress=False)
+def test_still_tank_60s():
+    """The shipped hydrostatic tank (config/hydrostatic.yaml: H = 0.4 m, dx = 1 cm, 1,600
+    water particles, dt = 2 ms) for 60 s, checked at every output (0.05 s): maximum speed
+    <= 0.5 % of sqrt(gH), pressure error p95 <= 1 % of rho0 g H, level within 0.5 %; no wall
+    crossing, the wall guard never needed: status ok."""
+    cfg = params.load_config(os.path.join(ROOT, 'config', 'hydrostatic.yaml'))
+    s = run_case({**cfg, 'duration': 60.0, 'output_interval': 0.5}, progress=False)
     assert s['status'] == 'ok', s['message']
     checks = s['checks']['checks']
     assert checks['max_speed']['worst'] <= 0.005 * math.sqrt(9.81 * 0.4)
@@ -69,11 +74,13 @@ def test_still_tank_holds_its_checks():
 
 
 def test_boiling_tank_is_degraded_not_ok():
-    """Without the shifting speed floor the still tank starts to boil after about 1.5 s (its
-    surface row breaks up; see docs/STABILITY.md). The run completes, and its status says the
-    state stopped being water: 'degraded', with the broken check and when."""
+    """With the gravity split and the surface smoothing switched off (the scheme before
+    issue 12) the still tank starts to boil after about 1.5 s (docs/STABILITY.md). The run
+    completes, and its status says the state stopped being water: 'degraded', with the broken
+    check and when."""
     s = run_case({'case': 'hydrostatic', 'duration': 3.0, 'output_interval': 0.1,
-                  'solver.shifting_floor': 0.0}, progress=False)
+                  'solver.gravity_split': False, 'solver.surface_xsph': 0.0},
+                 progress=False)
     assert s['status'] == 'degraded'
     assert 'max_speed' in s['message']
     broken = s['checks']['checks']['max_speed']['broken_at']

@@ -5,12 +5,14 @@ One step from t^n to t^{n+1}:
 1. neighbour list at r^n (cell list, :mod:`neighbours`);
 2. porosity and resistance of each particle from the porous zones;
 3. pass A: <rho^n>, number density, viscous Laplacian, renormalisation matrix;
-4. predictor without pressure (viscosity, gravity, implicit Darcy-Forchheimer resistance);
-5. free-surface detection (Dirichlet rows) and assembly of the PPE with the density-relaxation
-   term alpha and the walls' Neumann condition;
+4. predictor without pressure (viscosity, gravity, implicit Darcy-Forchheimer resistance),
+   with the gravity potential's exact gradient taken analytically (:meth:`ISPH._split_gravity`);
+5. free-surface detection (Dirichlet rows) and assembly of the PPE for the rest of the
+   pressure, with the density-relaxation term alpha and the walls' Neumann condition;
 6. preconditioned CG (multigrid, hierarchy reused, warm start from P^n);
 7. corrector v^{n+1} = vhat - dt k grad P^{n+1} / rho0, then r^{n+1} = r^n + dt v^{n+1};
-8. particle shifting and the wall guard (counted in the step's report).
+8. velocity smoothing of the free-surface particles (:func:`sph.surface_xsph`), particle
+   shifting and the wall guard (counted in the step's report).
 
 The state is a set of plain arrays; the step is deterministic (every parallel loop is a gather).
 """
@@ -146,6 +148,8 @@ class ISPH:
         self.eta2 = float(_cfg(cfg, 'solver.eta2')) * self.h ** 2
         self.noslip = _cfg(cfg, 'solver.wall_bc') == 'no_slip'
         self.clamp = bool(_cfg(cfg, 'solver.clamp_negative_pressure'))
+        self.split = bool(cfg.get('solver.gravity_split', True))
+        self.surface_xsph = float(cfg.get('solver.surface_xsph', 0.0))
         self.shifting = float(_cfg(cfg, 'solver.shifting'))
         # speed floor of the shifting coefficient, a fraction of sqrt(g h)
         self.shift_floor = float(cfg.get('solver.shifting_floor', 0.0)) * math.sqrt(
@@ -308,10 +312,11 @@ class ISPH:
         indices = np.empty(nnz, np.int32)
         data = np.empty(nnz)
         pdir = self._surface_pressure()
-        sph.assemble_ppe(st.pos, st.kind, st.mass, start, nbr, self.status, self.vhat,
+        plin, vpred, pbound = self._split_gravity(dt, pdir)
+        sph.assemble_ppe(st.pos, st.kind, st.mass, start, nbr, self.status, vpred,
                          self.kcoef, self.numden, st.eps, self.nrm, self.h, self.px, self.rho0,
                          self.n0, self.eta2, self.alpha, dt, self.dref, indptr, indices, data,
-                         self.rhs, self.div, pdir)
+                         self.rhs, self.div, pbound)
         A = sp.csr_matrix((data, indices, indptr), shape=(n, n))
         A.eliminate_zeros()
         b = self.rhs
@@ -323,10 +328,11 @@ class ISPH:
             A = A + sp.diags(np.where(active, 1e-8 * self.dref, 0.0), format='csr')
         t2 = time.perf_counter()
         tm['assembly'] = t2 - t1
-        x0 = np.where(self.status == sph.ACTIVE, st.p, 0.0)
+        x0 = np.where(self.status == sph.ACTIVE, st.p - plin, 0.0)
         p, iters, res, did_setup = self.ppe.solve(A, b, x0)
         t3 = time.perf_counter()
         tm['solve'] = t3 - t2
+        p += plin
         if self.clamp:
             np.maximum(p, 0.0, out=p)
         st.p[:] = p
@@ -335,6 +341,9 @@ class ISPH:
                       dt, st.vel, self.gradp)
         sph.wall_pressure(st.pos, st.kind, start, nbr, self.status, p, self.h, self.px,
                           self.rho0, self.gx, self.gz, st.p)
+        if self.surface_xsph > 0.0:
+            sph.surface_xsph(st.pos, st.vel, st.kind, st.mass, start, nbr, self.status, self.h,
+                             self.px, self.rho0, self.surface_xsph)
         sph.advect(st.pos, st.vel, st.kind, dt, self.px, self.x0)
         if self.shifting > 0.0:
             sph.shift_particles(st.pos, st.vel, st.kind, st.mass, start, nbr, self.status, self.h,
@@ -359,6 +368,29 @@ class ISPH:
             warnings.append(f'PPE did not converge: residual {res:.2e} after {iters} iterations')
         return StepInfo(dt, iters, res, int(n_surf), did_setup, int(guarded), tm, warnings,
                         int(crossed))
+
+    def _split_gravity(self, dt, pdir):
+        """(P_g, v*, Dirichlet values of P - P_g) for the PPE.
+
+        The pressure is split as P = P_g + P' with the linear body-force potential
+        P_g = rho0 g . r: its renormalised gradient is exactly rho0 g at every particle
+        (the gradient is exact for linear fields, also next to walls and the surface), so the
+        predictor can take it analytically, v* = vhat - dt k g, and the PPE solves for P' only.
+        Still water then has P' = constant, an exact discrete solution whatever the particle
+        disorder; without the split the PPE's compact Laplacian, which is not the divergence of
+        the gradient (approximate projection), met the whole hydrostatic pressure on a
+        disordered lattice and left a spurious divergence of order dt g on every step (the
+        still tank's particles drifted and its surface broke up). Along a periodic direction the
+        potential is not periodic and stays in the predictor."""
+        st = self.state
+        gx = self.gx if self.px <= 0.0 else 0.0
+        if not self.split or (gx == 0.0 and self.gz == 0.0):
+            return self._pdir_zero, self.vhat, pdir
+        plin = self.rho0 * (gx * st.pos[:, 0] + self.gz * st.pos[:, 1])
+        mobile = (st.kind != sph.WALL)[:, None]
+        vstar = np.where(mobile, self.vhat - dt * self.kcoef[:, None] * np.array([gx, self.gz]),
+                         0.0)
+        return plin, vstar, pdir - plin
 
     def _normals(self, start, nbr):
         """Wall normals: the static ones of the geometry; estimated from the water for walls

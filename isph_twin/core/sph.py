@@ -556,11 +556,10 @@ def shift_particles(pos, vel, kind, mass, start, nbr, status, h, px, x0, rho0, d
         dr_i = -D grad C_i,   grad C_i = sum_j V_j grad_i W_ij,   D = coef h max(|v_i|, vfloor) dt,
 
     which moves particles from crowded to sparse regions and so stops the streamwise clustering
-    and the voids that otherwise open in ISPH flows. The speed floor ``vfloor`` keeps shifting
-    at work where the water is (nearly) at rest: with D proportional to |v| alone a still state
-    that has become disordered is never repaired (in the 0.4 m still tank at dt = 2 ms the
-    floor 0.05 sqrt(g h) moves the onset of the surface instability from 1.5 s to about 9 s,
-    docs/STABILITY.md). On free-surface (Dirichlet) particles only the component tangential to
+    and the voids that otherwise open in ISPH flows. The optional speed floor ``vfloor`` keeps
+    shifting at work where the water is at rest (without the gravity split it delayed the still
+    tank's instability from 1.5 s to 9 s; with the split it only stirs still water, so it is off
+    by default, docs/STABILITY.md). On free-surface (Dirichlet) particles only the component tangential to
     the surface (normal -grad C / |grad C|) is kept, so the surface does not diffuse. The shift
     is capped at dx0/5 per step; walls take part in grad C (they keep particles off), but do
     not move. Writes ``shift`` and applies it to ``pos``."""
@@ -717,3 +716,42 @@ def max_speed(vel, kind):
         if _is_mobile(kind[i]):
             best[i] = math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2)
     return best.max() if n else 0.0
+
+
+@nb.njit(cache=True, parallel=True)
+def surface_xsph(pos, vel, kind, mass, start, nbr, status, h, px, rho0, eps_x):
+    """Velocity smoothing of free-surface particles (XSPH, Monaghan 1989, J. Comput. Phys. 82,
+    1, applied to the velocity itself):
+
+        v_i <- v_i + eps_x sum_j V_j W_ij (v_j - v_i) / sum_j V_j W_ij   (j mobile, self included)
+
+    on free-surface (Dirichlet) rows only. Their pressure is prescribed, so nothing in the
+    projection damps a grid-scale oscillation of the surface row (neighbouring surface
+    particles moving vertically in opposite directions); without damping it grew until a
+    squeezed surface particle was solved as an interior row and fell into the water (the still
+    tank boiled). The smoothing removes that relative motion in a few steps and leaves a
+    uniform surface velocity unchanged. Gather, then apply (deterministic)."""
+    n = pos.shape[0]
+    periodic = px > 0.0
+    dv = np.zeros((n, 2))
+    w0 = w_c2(0.0, h)
+    for i in nb.prange(n):
+        if not _is_mobile(kind[i]) or status[i] != DIRICHLET:
+            continue
+        sx = 0.0
+        sz = 0.0
+        sw = w0 * mass[i] / rho0
+        for s in range(start[i], start[i + 1]):
+            j = nbr[s]
+            if not _is_mobile(kind[j]):
+                continue
+            dx, dz = _sep(pos[i, 0], pos[i, 1], pos, j, periodic, px)
+            w = w_c2(math.sqrt(dx * dx + dz * dz), h) * mass[j] / rho0
+            sx += w * (vel[j, 0] - vel[i, 0])
+            sz += w * (vel[j, 1] - vel[i, 1])
+            sw += w
+        dv[i, 0] = eps_x * sx / sw
+        dv[i, 1] = eps_x * sz / sw
+    for i in nb.prange(n):
+        vel[i, 0] += dv[i, 0]
+        vel[i, 1] += dv[i, 1]
