@@ -559,8 +559,9 @@ def shift_particles(pos, vel, kind, mass, start, nbr, status, h, px, x0, rho0, d
     and the voids that otherwise open in ISPH flows. The optional speed floor ``vfloor`` keeps
     shifting at work where the water is at rest (without the gravity split it delayed the still
     tank's instability from 1.5 s to 9 s; with the split it only stirs still water, so it is off
-    by default, docs/STABILITY.md). On free-surface (Dirichlet) particles only the component tangential to
-    the surface (normal -grad C / |grad C|) is kept, so the surface does not diffuse. The shift
+    by default, docs/STABILITY.md). On free-surface (Dirichlet) particles only the component
+    tangential to the surface (normal -grad C / |grad C|) is kept, so the surface does not
+    diffuse. The shift
     is capped at dx0/5 per step; walls take part in grad C (they keep particles off), but do
     not move. Writes ``shift`` and applies it to ``pos``."""
     n = pos.shape[0]
