@@ -120,10 +120,6 @@ PARAMS = {p.name: p for p in [
     _p('solver.shifting', '-', 2.0,
        'Particle-shifting coefficient A of D = A h |v| dt (Lind et al. 2012, Skillen et al. '
        '2013); 0 switches shifting off.', 0.0, 20.0),
-    _p('solver.shifting_floor', '-', 0.0,
-       'Speed floor of the shifting coefficient as a fraction of sqrt(g h): D = A h '
-       'max(|v|, floor sqrt(g h)) dt (0: D vanishes with |v|, as Skillen et al. 2013). With '
-       'the gravity split a floor only stirs still water (docs/STABILITY.md).', 0.0, 1.0),
     _p('solver.gravity_split', '-', True,
        'Take the gravity potential rho0 g . r out of the PPE: its gradient is exact, so the '
        'predictor removes it analytically and the PPE solves for the rest (still water is '

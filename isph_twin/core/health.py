@@ -118,7 +118,7 @@ class WaterChecks:
 
 
 def _excess(lim, v):
-    """How far ``v`` lies beyond the limit (negative inside), in units of the bound."""
+    """How far ``v`` lies beyond the limit, in its own units (negative inside)."""
     if lim.hi != math.inf and lim.lo != -math.inf:
         return max(v - lim.hi, lim.lo - v)
     if lim.hi != math.inf:

@@ -151,10 +151,6 @@ class ISPH:
         self.split = bool(cfg.get('solver.gravity_split', True))
         self.surface_xsph = float(cfg.get('solver.surface_xsph', 0.0))
         self.shifting = float(_cfg(cfg, 'solver.shifting'))
-        # speed floor of the shifting coefficient, a fraction of sqrt(g h)
-        self.shift_floor = float(cfg.get('solver.shifting_floor', 0.0)) * math.sqrt(
-            math.hypot(float(cfg['solver.gravity']), float(cfg['solver.body_force_x']))
-            * self.h)
         self.surface_offset = bool(_cfg(cfg, 'solver.surface_offset'))
         self.dt_fixed = float(_cfg(cfg, 'solver.dt'))
         self.cfl = float(_cfg(cfg, 'solver.cfl'))
@@ -348,7 +344,7 @@ class ISPH:
         if self.shifting > 0.0:
             sph.shift_particles(st.pos, st.vel, st.kind, st.mass, start, nbr, self.status, self.h,
                                 self.px, self.x0, self.rho0, dt, self.shifting, self.dx,
-                                self.shift, self.shift_floor)
+                                self.shift)
         guarded, crossed = sph.wall_guard(st.pos, st.vel, st.kind, start, nbr, self.nrm,
                                           self.dx, 0.25 * self.dx, self.px)
         if crossed:

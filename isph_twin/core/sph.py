@@ -549,21 +549,17 @@ def surface_pressure(pos, kind, mass, start, nbr, status, h, px, rho0, grav, dx0
 
 @nb.njit(cache=True, parallel=True)
 def shift_particles(pos, vel, kind, mass, start, nbr, status, h, px, x0, rho0, dt, coef, dx0,
-                    shift, vfloor=0.0):
+                    shift):
     """Fickian particle shifting (Lind, Xu, Stansby & Rogers 2012, J. Comput. Phys. 231, 1499;
     diffusion coefficient of Skillen, Lind, Stansby & Rogers 2013, CMAME 265, 163):
 
-        dr_i = -D grad C_i,   grad C_i = sum_j V_j grad_i W_ij,   D = coef h max(|v_i|, vfloor) dt,
+        dr_i = -D grad C_i,   grad C_i = sum_j V_j grad_i W_ij,   D = coef h |v_i| dt,
 
     which moves particles from crowded to sparse regions and so stops the streamwise clustering
-    and the voids that otherwise open in ISPH flows. The optional speed floor ``vfloor`` keeps
-    shifting at work where the water is at rest (without the gravity split it delayed the still
-    tank's instability from 1.5 s to 9 s; with the split it only stirs still water, so it is off
-    by default, docs/STABILITY.md). On free-surface (Dirichlet) particles only the component
-    tangential to the surface (normal -grad C / |grad C|) is kept, so the surface does not
-    diffuse. The shift
-    is capped at dx0/5 per step; walls take part in grad C (they keep particles off), but do
-    not move. Writes ``shift`` and applies it to ``pos``."""
+    and the voids that otherwise open in ISPH flows. On free-surface (Dirichlet) particles only
+    the component tangential to the surface (normal -grad C / |grad C|) is kept, so the surface
+    does not diffuse. The shift is capped at dx0/5 per step; walls take part in grad C (they keep
+    particles off), but do not move. Writes ``shift`` and applies it to ``pos``."""
     n = pos.shape[0]
     periodic = px > 0.0
     cap = 0.2 * dx0
@@ -589,7 +585,7 @@ def shift_particles(pos, vel, kind, mass, start, nbr, status, h, px, x0, rho0, d
                 d = gx * nx + gz * nz
                 gx -= d * nx
                 gz -= d * nz
-        dcoef = coef * h * max(math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2), vfloor) * dt
+        dcoef = coef * h * math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2) * dt
         sx = -dcoef * gx
         sz = -dcoef * gz
         m = math.sqrt(sx * sx + sz * sz)
