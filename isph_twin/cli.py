@@ -280,7 +280,9 @@ def _print_summary(s, out_dir):
                                   f'{k} = {v}' for k, v in s['final'].items()))
     if 'scour' in s:
         sc = s['scour']
-        print(f'  scour: max depth {_g(sc["max_depth"])} m at x = {_g(sc["x_at_max"])} m, '
+        least = 'at least ' if sc.get('bottom_reached') else ''
+        print(f'  scour: max depth {least}{_g(sc["max_depth"])} m at x = {_g(sc["x_at_max"])} m'
+              f'{" (the hole reached the bottom of the sand layer)" if least else ""}, '
               f'ridge {_g(sc["max_ridge"])} m, idle {_g(sc["idle_time"])} s of simulated time')
     if 'forcing' in s:
         f = s['forcing']

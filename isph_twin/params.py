@@ -90,7 +90,7 @@ PARAMS = {p.name: p for p in [
     # --- run / case selection
     _p('case', '-', 'dam_break', 'Named case to build (geometry and forcing).',
        choices=('dam_break', 'hydrostatic', 'poiseuille', 'seepage', 'taylor_green',
-                'vertical_jet', 'seawall_overflow')),
+                'vertical_jet', 'seawall_overflow', 'pipeline_scour')),
     _p('duration', 's', 1.0, 'Simulated time to run.', 0.0, 1.0e6),
     _p('output_interval', 's', 0.05, 'Simulated time between recorded outputs.', 1.0e-4, 1.0e4),
     # --- discretisation
@@ -213,6 +213,15 @@ PARAMS = {p.name: p for p in [
        'Closest approach of a water particle to a bed grain, over dx (the skeleton is '
        'impenetrable to particles; water still seeps through the bed as Darcy flow).',
        0.0, 1.0),
+    _p('sand.piping', '-', True,
+       'Let a surface grain go when the seepage leaving the bed there exceeds the critical '
+       'hydraulic gradient i_c = (rho_sp/rho0 - 1)(1 - eps) (Terzaghi; heave and piping, the '
+       'tunnel erosion under a pipeline); the upward gradient of the head P/(rho0 g) + z of the '
+       'pore water over the two sand sites below the grain, averaged over sand.piping_time.'),
+    _p('sand.piping_time', 's', 0.1,
+       'Averaging time of the exit gradient for the piping criterion: the seepage acts through '
+       'its mean, not the step-to-step pressure noise of the projection (in the pipeline case '
+       'at D/dx = 10 instantaneous peaks of 0.5-1 against means under 0.06).', 1.0e-4, 100.0),
     _p('sand.erosion', '-', True,
        'Let surface grains detach when the tangential velocity exceeds u_bc; off keeps the '
        'bed fixed (it still seeps).'),
@@ -257,6 +266,30 @@ PARAMS = {p.name: p for p in [
        0.0, 100.0),
     _p('seawall.mound_porosity', '-', 0.45, 'Porosity of the rubble mound.', 0.2, 0.9),
     _p('seawall.mound_stone', 'm', 0.01, 'Stone diameter of the rubble mound.', 1.0e-4, 10.0),
+    # --- case: scour below a pipeline in a steady current (Mao 1986)
+    _p('pipeline.diameter', 'm', 0.05, 'Pipe diameter D (Mao 1986: 0.05 m).', 1.0e-3, 10.0),
+    _p('pipeline.velocity', 'm/s', 0.35,
+       'Depth-averaged velocity of the undisturbed current when no input drives it (Mao 1986 '
+       'as reported by Liang, Cheng & Li 2005 and Mathieu et al. 2019: about 0.35 m/s).',
+       0.0, 10.0),
+    _p('pipeline.water_depth', 'm', 0.23,
+       'Water depth from the initial bed to the rigid lid (the sedFoam Mao case: 0.23 m).',
+       0.01, 100.0),
+    _p('pipeline.length', 'm', 1.0,
+       'Length of the periodic channel (sand section plus the fixed bed that closes it).',
+       0.05, 1000.0),
+    _p('pipeline.sand_upstream', 'm', 0.3,
+       'Length of the sand bed upstream of the pipe centre.', 0.01, 1000.0),
+    _p('pipeline.sand_downstream', 'm', 0.5,
+       'Length of the sand bed downstream of the pipe centre (the lee-wake scour).',
+       0.01, 1000.0),
+    _p('pipeline.bed_depth', 'm', 0.1, 'Depth of the sand layer.', 0.01, 100.0),
+    _p('pipeline.ramp_time', 's', 1.0,
+       'The current ramps linearly from rest to its value over this time.', 0.0, 1000.0),
+    _p('pipeline.drive_time', 's', 0.1,
+       'Response time of the body force that holds the mean current at its value (a '
+       'proportional-integral control of the driving pressure gradient of the channel).',
+       1.0e-3, 100.0),
     # --- ROS 2 node (isph_twin.ros.node): pacing, outputs, input handling
     _p('node.pacing', '-', 'realtime',
        'How far the solver may run ahead: realtime (simulated time follows the input time '

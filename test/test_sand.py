@@ -179,6 +179,81 @@ def test_suspended_grain_settles_at_fall_velocity():
     assert bed.ws == pytest.approx(0.0507, rel=1e-2)
 
 
+def test_grains_are_carried_by_water_only():
+    """Issue 14, physical sand: a grain out of the water (here 15 cm above the surface, with
+    no water neighbour) keeps its horizontal velocity but loses its upward one (it falls; air
+    does not carry it up); a grain at the top of still water cannot rise out of it; a grain
+    under water keeps the velocity the flow gave it. Before this rule the first two rose."""
+    grains = np.array([[10.5 * DX, 45.5 * DX],        # in the air
+                       [20.5 * DX, 30.2 * DX],        # at the free surface (water top 0.3 m)
+                       [30.5 * DX, 20.5 * DX]])       # under water
+    model, bed = _build([10] * NCOL, extra=(grains, sph.SUSPENDED))
+    st = model.state
+    sus = np.nonzero(st.kind == sph.SUSPENDED)[0]
+    st.vel[sus] = [(0.2, 1.0), (0.0, 0.5), (0.1, 0.5)]
+    bed.update(1e-3)
+    assert st.vel[sus[0]].tolist() == [0.2, 0.0]
+    assert st.vel[sus[1]].tolist() == [0.0, 0.0]
+    assert st.vel[sus[2]].tolist() == [0.1, 0.5]
+    assert bed.held_down == 2
+    # falling back down is left alone
+    st.vel[sus] = [(0.2, -1.0), (0.0, -0.5), (0.1, -0.5)]
+    bed.update(1e-3)
+    assert st.vel[sus, 1].tolist() == [-1.0, -0.5, -0.5] and bed.held_down == 2
+
+
+def test_a_grain_landing_out_of_the_water_deposits_at_any_speed():
+    """On a dry bed nothing carries a landed grain on: it deposits even when fast (under water
+    a grain faster than u_bc stays in suspension, test above)."""
+    grain = np.array([[20.5 * DX, 10.45 * DX]])
+    model, bed = _build([10] * NCOL, water_top=0.1, extra=(grain, sph.SUSPENDED))
+    st = model.state
+    assert not (st.kind == sph.FLUID).any()
+    st.vel[st.kind == sph.SUSPENDED] = (1.0, -0.5)
+    c = bed.update(1e-3)
+    assert c['deposited'] == 1
+
+
+def _upward_seepage(model, col, gradient, water_top=0.3):
+    """Hydrostatic pressure everywhere plus, in column ``col`` of the bed, the excess head of
+    an upward seepage gradient ``gradient`` (head rising linearly with depth below the top)."""
+    st = model.state
+    rg = 1000.0 * 9.81
+    st.p[:] = rg * (water_top - st.pos[:, 1])
+    sand = (st.kind == sph.SAND) & np.isclose(st.pos[:, 0], (col + 0.5) * DX)
+    ztop = st.pos[sand, 1].max()
+    st.p[sand] += rg * gradient * (ztop - st.pos[sand, 1])
+
+
+def test_piping_lifts_a_grain_when_the_mean_exit_gradient_reaches_i_c():
+    """Terzaghi's heave criterion on the time-averaged upward seepage gradient: 20 % above
+    i_c = (s - 1)(1 - eps) the top grain of the column goes within a few averaging times,
+    10 % below it never does, and a one-step spike of 5 i_c (pressure noise) moves nothing.
+    (Above i_c the column goes on heaving grain by grain while the gradient is held.)"""
+    for factor, steps, dt, expect in ((1.2, 60, 0.01, True), (0.9, 200, 0.01, False),
+                                      (5.0, 1, 1e-3, False)):
+        model, bed = _build([10] * NCOL, cfg=_cfg(**{'sand.erosion': True}))
+        assert bed.i_crit == pytest.approx((1600.0 / 1000.0 - 1.0) * (1.0 - 0.4))
+        _upward_seepage(model, 20, factor * bed.i_crit)
+        went, first = 0, None
+        for k in range(steps):
+            went += bed.update(dt)['detached']
+            if went and first is None:
+                first = k + 1
+        assert (went >= 1) is expect, (factor, went)
+        if expect:                  # the mean needs 1 - 0.9^n >= 1/1.2: n = 18 steps of 0.01 s
+            assert first == 18
+        assert bed.piped == went
+        if not expect:
+            assert bed.max_exit_gradient < bed.i_crit
+    # switched off, the gradient is still measured but lifts nothing
+    model, bed = _build([10] * NCOL, cfg=_cfg(**{'sand.piping': False}))
+    _upward_seepage(model, 20, 2.0 * bed.i_crit)
+    for _ in range(60):
+        assert bed.update(0.01)['detached'] == 0
+    assert bed.max_exit_gradient == pytest.approx(2.0 * bed.i_crit, rel=0.01)
+
+
 def test_unsupported_grain_falls():
     model, bed = _build([10] * NCOL)
     st = model.state

@@ -1,4 +1,4 @@
-"""The measured dam-break fronts shipped as package data (isph_twin/data/)."""
+"""The measured reference data shipped as package data (isph_twin/data/)."""
 
 import numpy as np
 import pytest
@@ -6,7 +6,7 @@ import pytest
 from isph_twin.cases import validation_data
 
 
-@pytest.mark.parametrize('name', validation_data.names())
+@pytest.mark.parametrize('name', validation_data.names('surge_front'))
 def test_load_returns_increasing_front_positions(name):
     T, Z = validation_data.load(name)
     assert T.shape == Z.shape
@@ -28,3 +28,12 @@ def test_load_accepts_file_names_and_keeps_the_numbers():
 def test_unknown_name():
     with pytest.raises(KeyError):
         validation_data.load('no_such_data')
+
+
+def test_mao_pipeline_scour_series():
+    t, s = validation_data.load('mao1986')
+    assert t.size == 42 and validation_data.names('pipeline_scour') == ['mao1986']
+    assert (t[0], s[0]) == (0.1696, 3.6573e-3) and (t[-1], s[-1]) == (48.5851, 0.9116)
+    assert 0.0 < t.min() and t.max() < 50.0
+    assert 0.90 < s[t > 36.0].mean() < 0.92           # the plateau the README names
+    assert np.all(np.diff(s[t < 30.0]) > 0.0)          # S/D grows until the plateau

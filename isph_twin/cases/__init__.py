@@ -7,6 +7,7 @@ from .basic import hydrostatic
 from .basic import poiseuille
 from .basic import seepage
 from .basic import taylor_green
+from .scour import pipeline_scour
 from .scour import seawall_overflow
 from .scour import vertical_jet
 
@@ -18,6 +19,7 @@ CASES = {
     'taylor_green': taylor_green,
     'vertical_jet': vertical_jet,
     'seawall_overflow': seawall_overflow,
+    'pipeline_scour': pipeline_scour,
 }
 
 

@@ -177,7 +177,8 @@ class ScourCase:
         sc = self.bed.scour()
         return {'max_speed': sph.max_speed(self.state.vel, self.state.kind),
                 'max_depth': sc['max_depth'], 'x_at_max': sc['x_at_max'],
-                'max_ridge': sc['max_ridge'], 'suspended': self.bed.n_suspended(),
+                'max_ridge': sc['max_ridge'], 'bottom_reached': float(sc['bottom_reached']),
+                'suspended': self.bed.n_suspended(),
                 'sand_grains': self.bed.n_total(), 'drive': self.drive_value(),
                 'flux': self.current_flux(), 'bed_velocity_ratio': self.bed.last_ratio}
 
@@ -446,9 +447,137 @@ class SeawallOverflow(ScourCase):
         self.inlet.apply(self.model, dt)
 
 
+# ------------------------------------------------------------------- pipeline in a current
+class PipelineScour(ScourCase):
+    """Scour below a pipeline lying on a sand bed in a steady current (Mao 1986; the measured
+    S/D(t) is :mod:`isph_twin.cases.validation_data` ``mao1986``).
+
+    A periodic channel of length ``pipeline.length`` under a rigid lid ``pipeline.water_depth``
+    above the initial bed (z = 0); a sand bed from ``-sand_upstream`` to ``sand_downstream``
+    around the pipe, closed by a fixed (wall) bed across the periodic seam; a rigid pipe of
+    diameter D resting on the bed at x = 0. A body force along x (:class:`CurrentDrive`, the
+    channel's driving pressure gradient) holds the mean current at ``pipeline.velocity``,
+    ramped from rest. Sand carried downstream comes back in upstream, as in a recirculating
+    flume. The pressure difference across the pipe drives seepage under it through the porous
+    bed; the scour starts there and in the lee.
+    """
+
+    name = 'pipeline_scour'
+    forcing_kind = 'inflow'
+    # the times of Mao's measured bed profiles: profile_<t>s.csv is written at each
+    profile_times = (11.0, 18.0, 25.0)
+
+    def __init__(self, cfg):
+        dx = cfg['solver.dx']
+        rho0 = cfg['solver.rho0']
+        layers = geo.wall_layers(dx, cfg['solver.h_factor'] * dx)
+        t_wall = layers * dx
+        D = float(cfg['pipeline.diameter'])
+        R = 0.5 * D
+        Hw = _cells(cfg['pipeline.water_depth'], dx, 'pipeline.water_depth') * dx
+        L = _cells(cfg['pipeline.length'], dx, 'pipeline.length') * dx
+        lu = _cells(cfg['pipeline.sand_upstream'], dx, 'pipeline.sand_upstream') * dx
+        ld = _cells(cfg['pipeline.sand_downstream'], dx, 'pipeline.sand_downstream') * dx
+        Ds = max(1, int(round(cfg['pipeline.bed_depth'] / dx))) * dx
+        fixed = L - lu - ld
+        if fixed < 2 * t_wall - 1e-9 * dx:
+            raise ValueError(f'pipeline.length = {L:.4g} m leaves {fixed:.4g} m of fixed bed '
+                             f'beside the sand ({lu:.4g} + {ld:.4g} m); it needs at least '
+                             f'{2 * t_wall:.4g} m (two kernel supports)')
+        if D < 4 * dx:
+            raise ValueError(f'pipeline.diameter = {D} m is under 4 spacings dx = {dx} m')
+        if Hw < D + 4 * dx:
+            raise ValueError('pipeline.water_depth leaves less than 4 spacings above the pipe')
+        self.D, self.Hw, self.L = D, Hw, L
+        x_s0, x_s1 = -lu, ld
+        x0 = x_s0 - 0.5 * fixed                 # the periodic channel is [x0, x0 + L)
+        zc = R                                   # the pipe rests on the bed
+        pipe, pipe_n = geo.disc(0.0, zc, R, dx)
+        water = geo.block(x0, x0 + L, 0.0, Hw, dx)
+        water = water[np.hypot(water[:, 0], water[:, 1] - zc) >= R + 0.25 * dx]
+        sand = geo.block(x_s0, x_s1, -Ds, 0.0, dx)
+        lid, lid_n = geo.slab(x0, x0 + L, Hw, Hw + t_wall, dx, (0.0, 1.0))
+        base, base_n = geo.slab(x0, x0 + L, -Ds - t_wall, -Ds, dx, (0.0, -1.0))
+        parts = [(water, sph.FLUID, None), (sand, sph.SAND, None), (pipe, sph.WALL, pipe_n),
+                 (lid, sph.WALL, lid_n), (base, sph.WALL, base_n)]
+        # the fixed bed across the seam: its top and the face against the sand
+        for a, b, faces in ((x0, x_s0, 'tr'), (x_s1, x0 + L, 'tl')):
+            if b - a > 0.5 * dx:
+                fp, fn = geo.solid_box(a, b, -Ds, 0.0, dx, faces=faces)
+                parts.append((fp, sph.WALL, fn))
+        st = _state(parts, dx, rho0)
+        bounds = (x0 - 1.0, x0 + L + 1.0, -Ds - t_wall - 0.1, Hw + t_wall + 0.1)
+        mcfg = model_config(cfg)
+        model = ISPH(st, mcfg, period_x=L, x0=x0, bounds=bounds)
+        nrow = int(round(Ds / dx)) + int(round(0.5 * Hw / dx))
+        bed = SandBed(model, mcfg, x_s0, -Ds, int(round((x_s1 - x_s0) / dx)), nrow)
+        bed.block_sites(lambda p: np.hypot(p[:, 0], p[:, 1] - zc) < R + 0.45 * dx)
+        outlet = (x0 - 2.0, x0 + L + 2.0, -Ds - 2 * t_wall, Hw + 2 * t_wall)
+        circle = np.linspace(0.0, 2.0 * math.pi, 73)
+        geometry = [('pipe', np.column_stack([R * np.cos(circle), zc + R * np.sin(circle)])),
+                    ('channel', np.array([[x0, Hw], [x0 + L, Hw]])),
+                    ('bed', np.array([[x0, 0.0], [x_s0, 0.0], [x_s0, -Ds], [x_s1, -Ds],
+                                      [x_s1, 0.0], [x0 + L, 0.0]]))]
+        nu = cfg['solver.nu']
+        self.speed = float(cfg['pipeline.velocity'])
+        self.ramp = float(cfg['pipeline.ramp_time'])
+        self.inlet = boundaries.CurrentDrive(cfg['pipeline.drive_time'])
+        info = {'D': D, 'U': self.speed, 'water_depth': Hw, 'length': L, 'bed_depth': Ds,
+                'sand_from': x_s0, 'sand_to': x_s1, 'dx': dx, 'D_over_dx': D / dx,
+                'reynolds': self.speed * D / nu, 'u_bc_flat': bed.u_bc_flat,
+                'fall_velocity': bed.ws,
+                'sand_particles': int(np.count_nonzero(st.kind == sph.SAND))}
+        super().__init__(cfg, model, bed, outlet, geometry, info)
+
+    def check_input(self, kind, values):
+        """The current: an inflow along +x (0 <= linear.x <= 10 m/s) without other
+        components; a water level cannot drive this case."""
+        super().check_input(kind, values)
+        if kind == 'water_level':
+            raise ValueError('the pipeline case is driven by a current (inflow), not a level')
+        vx, vy, vz = values
+        if vx < 0.0 or vx > 10.0:
+            raise ValueError(f'current must run along +x, 0 <= linear.x <= 10 m/s; got {vx}')
+        if math.hypot(vy, vz) > 1e-6 * max(1.0, vx):
+            raise ValueError(f'current has a vertical or lateral component ({vy}, {vz})')
+
+    def set_inflow(self, vx, vy, vz):
+        """Mean velocity of the undisturbed current (checked by :meth:`check_input`)."""
+        self.check_input('inflow', (vx, vy, vz))
+        self.speed = float(vx)
+
+    def drive_value(self):
+        return self.speed
+
+    def current_flux(self):
+        return boundaries.CurrentDrive.mean_velocity(self.model) * self.Hw
+
+    def demand(self):
+        return self.speed * self.Hw
+
+    def _apply_forcing(self):
+        ramp = 1.0 if self.ramp <= 0.0 else min(1.0, self.t / self.ramp)
+        self.inlet.set_target(self.speed * ramp)
+        self.inlet.apply(self.model)
+
+    def _after_step(self, dt):
+        self.inlet.advance(self.model, dt)
+
+    def observe(self, model=None):
+        out = super().observe(model)
+        out['S_over_D'] = out['max_depth'] / self.D
+        out['mean_velocity'] = boundaries.CurrentDrive.mean_velocity(self.model)
+        out['body_force'] = self.inlet.force
+        return out
+
+
 def vertical_jet(cfg):
     return VerticalJet(cfg)
 
 
 def seawall_overflow(cfg):
     return SeawallOverflow(cfg)
+
+
+def pipeline_scour(cfg):
+    return PipelineScour(cfg)

@@ -1,6 +1,7 @@
 """Measured reference data shipped with the package (``isph_twin/data/``, provenance in its
 README.md): dam-break surge-front positions digitized from Martin & Moyce (1952) and
-Koshizuka & Oka (1996).
+Koshizuka & Oka (1996); the maximum scour depth below a pipeline, S/D against t [s], of Mao
+(1986).
 
 >>> T, Z = load('martin_moyce_a2.25in')   # T = t sqrt(2g/a), Z = x_front/a
 """
@@ -17,12 +18,17 @@ DATASETS = {
                               'Martin & Moyce 1952, a = 1.125 in'),
     'koshizuka_oka1996': ('koshizuka_oka1996_experiment_surge_front.txt',
                           'Koshizuka & Oka 1996 (experiment)'),
+    'mao1986': ('mao1986_pipeline_max_scour_depth.txt', 'Mao 1986 (experiment)'),
 }
+# what each data set measures
+KINDS = {'martin_moyce_a2.25in': 'surge_front', 'martin_moyce_a1.125in': 'surge_front',
+         'koshizuka_oka1996': 'surge_front', 'mao1986': 'pipeline_scour'}
 
 
-def names():
-    """Short names accepted by :func:`load`."""
-    return list(DATASETS)
+def names(kind=None):
+    """Short names accepted by :func:`load` (of one ``kind`` of :data:`KINDS`: surge_front,
+    pipeline_scour)."""
+    return [n for n in DATASETS if kind is None or KINDS[n] == kind]
 
 
 def _filename(name):
@@ -48,5 +54,6 @@ def path(name):
 def load(name):
     """Return the ``(T, Z)`` arrays of data set ``name`` (a short name or the file name)."""
     with path(name).open('r', encoding='utf-8') as f:
-        data = np.loadtxt(f, comments='#', ndmin=2)
+        # whitespace or comma separated (the Mao file is "t, S/D")
+        data = np.loadtxt((line.replace(',', ' ') for line in f), comments='#', ndmin=2)
     return data[:, 0].copy(), data[:, 1].copy()

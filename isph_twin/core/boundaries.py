@@ -201,6 +201,51 @@ def _occupied(pos, kind, targets, r):
     return out
 
 
+class CurrentDrive:
+    """The driving pressure gradient of a periodic channel, as a body force along x that holds
+    the mean velocity of the water at a target (a proportional-integral control with response
+    time ``tau``): f = (U - u)/tau + I, dI/dt = (U - u)/tau^2, u the mean x-velocity of the
+    mobile particles. The periodic counterpart of an inlet: it is what feeds the current
+    (Mao's pipeline case)."""
+
+    def __init__(self, tau):
+        if not (math.isfinite(tau) and tau > 0.0):
+            raise ValueError(f'drive response time must be finite and > 0, got {tau}')
+        self.tau = float(tau)
+        self.target = 0.0
+        self.integral = 0.0                      # [m/s^2]
+        self.force = 0.0                         # the body force of the current step
+
+    def state_dict(self):
+        """What evolves in the drive (state protocol, :mod:`isph_twin.core.statedict`)."""
+        return {'class': type(self).__name__, 'scalars': scalar_vars(self),
+                'arrays': array_vars(self)}
+
+    def load_state_dict(self, d):
+        load_vars(self, d['scalars'], d['arrays'])
+
+    @staticmethod
+    def mean_velocity(model):
+        """Mean x-velocity of the water and suspended sand [m/s]."""
+        st = model.state
+        mob = (st.kind == sph.FLUID) | (st.kind == sph.SUSPENDED)
+        return float(st.vel[mob, 0].mean()) if mob.any() else 0.0
+
+    def set_target(self, speed):
+        if not math.isfinite(speed):
+            raise ValueError(f'drive target must be finite, got {speed}')
+        self.target = float(speed)
+
+    def apply(self, model):
+        """Set the model's body force along x for the next step."""
+        self.force = (self.target - self.mean_velocity(model)) / self.tau + self.integral
+        model.gx = self.force
+
+    def advance(self, model, dt):
+        """After a step of length dt: integrate the remaining error."""
+        self.integral += (self.target - self.mean_velocity(model)) * dt / self.tau ** 2
+
+
 def remove_outside_counted(model, x0, x1, z0, z1):
     """Outlet for scour cases: remove water and suspended sand outside the box; returns
     (water removed, sand removed)."""

@@ -117,3 +117,27 @@ def solid_box(x0, x1, z0, z1, dx, faces='lrbt'):
     n = near.astype(float) @ dirs
     n[near.sum(axis=1) > 1] = 0.0
     return p, n
+
+
+def disc(xc, zc, radius, dx):
+    """A solid circular cylinder (a pipeline) of wall particles on concentric rings, the
+    outermost centred dx/2 inside the surface, each ring spaced about dx along its
+    circumference (one particle per dx^2 of area). Normals point from the water outside into
+    the cylinder (-r/|r|); the centre particle, if any, has none. Returns (positions, normals).
+    """
+    pos, nrm = [], []
+    r = radius - 0.5 * dx
+    k = 0
+    while r > 0.25 * dx:
+        m = max(3, int(round(2.0 * math.pi * r / dx)))
+        a = (np.arange(m) + 0.5 * (k % 2)) * (2.0 * math.pi / m)
+        pos.append(np.column_stack([xc + r * np.cos(a), zc + r * np.sin(a)]))
+        nrm.append(-np.column_stack([np.cos(a), np.sin(a)]))
+        r -= dx
+        k += 1
+    if r > -0.25 * dx:
+        pos.append(np.array([[xc, zc]]))
+        nrm.append(np.zeros((1, 2)))
+    if not pos:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    return np.concatenate(pos), np.concatenate(nrm)

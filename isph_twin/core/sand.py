@@ -29,11 +29,25 @@ skeleton does not move. This module changes the bed:
    detaches every exposed grain above threshold at once.) The detached grain becomes SUSPENDED
    (an ordinary moving particle of porosity 1) and trades places with the water particle one
    spacing out along the normal, whose velocity it takes: it is lifted into the flow.
+   **Piping** (``sand.piping``): a surface grain also goes, at once, when the seepage leaving
+   the bed through it exceeds the critical hydraulic gradient of the sand,
+       i_exit = (h_below - h) / (m dx) >= i_c = (rho_sp/rho_l - 1)(1 - eps),
+   h = P/(rho_l g) + z the head of the pore water (the model's pressure), taken between the
+   grain and the sand m = 2 sites below it and averaged over ``sand.piping_time`` (the
+   projection's pressure has step-to-step noise; the seepage acts through its mean)
+   (Terzaghi's heave criterion, upward seepage):
+   the pressure difference across a pipeline on the bed drives seepage under it, and the sand
+   at the exit is lifted (tunnel erosion, the onset of scour below pipelines).
 5. **Suspended sand** moves with the flow and also sinks at the fall velocity w_s (Rubey 1933)
-   relative to it; it stops sinking on the bed.
+   relative to it; it stops sinking on the bed. Grains stay in the water: a grain out of the
+   water (its water neighbours weigh less than ``AIR_FRACTION`` of a full kernel
+   neighbourhood) is not carried by air: it keeps its horizontal velocity, cannot move up and
+   falls under gravity; a grain with no water above it cannot rise faster than the water
+   around it (it cannot leave the water column upward).
 6. **Deposition.** A suspended grain whose site is free and rests on sand (or the bottom)
-   redeposits when its speed is below u_bc of the bed slope there; it is placed on the free
-   site's centre (a water particle there swaps places with it).
+   redeposits when its speed is below u_bc of the bed slope there, or at once when it lands
+   out of the water (no flow to carry it on); it is placed on the free site's centre (a water
+   particle there swaps places with it).
 7. **Unsupported grains** (nothing below) become suspended and fall.
 8. **Avalanche.** Where the bed is steeper than the angle of repose phi over a baseline of
    w = 1 to 3 columns by more than one grain (H_i - H_j > w tan(phi) + 1, heights in grains),
@@ -58,6 +72,10 @@ from .kernel import w_c2_np
 from .scour import critical_velocity
 from .scour import fall_velocity
 from .statedict import scalar_vars
+
+# a suspended grain whose water neighbours weigh less than this fraction of a full kernel
+# neighbourhood is out of the water (a flat free surface gives about 0.45)
+AIR_FRACTION = 0.2
 
 
 @nb.njit(cache=True)
@@ -92,6 +110,33 @@ def sample_velocity(idx, nrm, pos, vel, kind, start, nbr, h, out, wsum):
             out[k, 0] = 0.0
             out[k, 1] = 0.0
         wsum[k] = sw
+
+
+@nb.njit(cache=True)
+def water_around(idx, pos, vel, kind, start, nbr, h, px, pz, wsum, top, wvz):
+    """For each particle in ``idx``: the kernel weight sum of its water (FLUID) neighbours
+    ``wsum``, the highest z of a water neighbour ``top`` (-inf without one) and their
+    Shepard-mean vertical velocity ``wvz`` (0 without one). Periodic along x (period ``px``)
+    and z (``pz``) where those are > 0."""
+    periodic = px > 0.0 or pz > 0.0
+    for k in range(idx.shape[0]):
+        i = idx[k]
+        sw = 0.0
+        sv = 0.0
+        zt = -np.inf
+        for s in range(start[i], start[i + 1]):
+            j = nbr[s]
+            if kind[j] != sph.FLUID:
+                continue
+            ddx, ddz = sph._sep(pos[i, 0], pos[i, 1], pos, j, periodic, px, pz)
+            w = w_c2(math.sqrt(ddx * ddx + ddz * ddz), h)
+            sw += w
+            sv += w * vel[j, 1]
+            if pos[i, 1] - ddz > zt:
+                zt = pos[i, 1] - ddz
+        wsum[k] = sw
+        top[k] = zt
+        wvz[k] = sv / sw if sw > 0.0 else 0.0
 
 
 @nb.njit(cache=True)
@@ -201,6 +246,17 @@ class SandBed:
         self.ncol, self.nrow = int(ncol), int(nrow)
         self.crit = sand_params(cfg)
         self.erosion = bool(cfg.sand.erosion)
+        self.piping = bool(cfg.sand.piping)
+        self.piping_time = float(cfg.sand.piping_time)
+        # time-averaged upward seepage gradient at each site (while it is a surface site)
+        self.exit_gradient = np.zeros((int(ncol), int(nrow)))
+        self.g = float(cfg.solver.gravity)
+        self.i_crit = ((cfg.sand.grain_density / cfg.solver.rho0 - 1.0)
+                       * (1.0 - cfg.sand.porosity))
+        # largest exit gradient over the surface grains: at the last update, over the run
+        self.last_exit_gradient = 0.0
+        self.max_exit_gradient = 0.0
+        self.piped = 0
         ws = float(cfg.sand.fall_velocity)
         if ws <= 0.0:
             ws = fall_velocity(cfg.sand.grain_diameter, cfg.sand.grain_density,
@@ -217,8 +273,13 @@ class SandBed:
         self.pick_rate = (0.00033 * math.sqrt(sg * d) * dstar ** 0.3
                           / ((1.0 - cfg.sand.porosity) * self.dx))
         self.pick = np.zeros((int(ncol), int(nrow)))
+        # sites a fixed structure (a pipeline) covers: never sand, but no grain may settle,
+        # deposit or slide into them, and they cover the sand below like the bed does
+        self.blocked = np.zeros((int(ncol), int(nrow)), bool)
         self.exported = 0
         self.counts = dict(detached=0, deposited=0, fallen=0, avalanched=0)
+        # grain-updates whose upward velocity was taken away (out of the water or at its top)
+        self.held_down = 0
         # largest u_t / u_bc over the surface grains: at the last update and over the run
         self.last_ratio = 0.0
         self.max_ratio = 0.0
@@ -236,13 +297,18 @@ class SandBed:
 
     def state_dict(self):
         """What evolves in the bed (state protocol): its scalar attributes, the counts of grains
-        by fate and the pick-up accumulators ``pick`` (the array itself; copy to keep it)."""
-        return {'scalars': scalar_vars(self), 'counts': dict(self.counts), 'pick': self.pick}
+        by fate, the pick-up accumulators ``pick`` and the averaged exit gradients
+        ``exit_gradient`` (the arrays themselves; copy to keep them)."""
+        return {'scalars': scalar_vars(self), 'counts': dict(self.counts), 'pick': self.pick,
+                'exit_gradient': self.exit_gradient}
 
     def load_state_dict(self, d):
         vars(self).update(d['scalars'])
         self.counts = dict(d['counts'])
         self.pick = np.array(d['pick'], copy=True)
+        g = d.get('exit_gradient')
+        self.exit_gradient = (np.zeros_like(self.pick) if g is None
+                              else np.array(g, copy=True))
 
     def _kernels(self):
         m = int(math.ceil(2.0 * self.h / self.dx))
@@ -257,6 +323,18 @@ class SandBed:
         self._gx = -g * ox
         self._gz = -g * oz
         self._w = w_c2_np(r, self.h)
+        self._w_full = float(self._w.sum() - w_c2_np(np.zeros(1), self.h)[0])
+
+    def block_sites(self, inside):
+        """Mark the sites whose centres ``inside(points) -> bool mask`` covers as taken by a
+        fixed structure (see :attr:`blocked`); a sand grain there is an error."""
+        ix, iz = np.meshgrid(np.arange(self.ncol), np.arange(self.nrow), indexing='ij')
+        mask = np.asarray(inside(self.centre(ix.ravel(), iz.ravel())), bool)
+        mask = mask.reshape(self.ncol, self.nrow)
+        occ, _ = self._grid()
+        if (mask & occ).any():
+            raise ValueError('sand bed: a structure covers a site that holds sand')
+        self.blocked = mask
 
     def site_of(self, pos):
         """Lattice indices (column, row) of positions (floor)."""
@@ -333,9 +411,10 @@ class SandBed:
         c = dict(detached=0, deposited=0, fallen=0, avalanched=0)
         occ, site = self._grid()
         self._settle(occ, dt)
+        in_air = self._keep_in_water(start, nbr)
         if self.erosion:
             c['detached'] = self._detach(occ, site, start, nbr, dt)
-        c['deposited'] = self._deposit(occ, site)
+        c['deposited'] = self._deposit(occ, site, in_air)
         c['fallen'] = self._fall(occ, site)
         c['avalanched'] = self._avalanche(occ, site)
         for k, v in c.items():
@@ -355,8 +434,34 @@ class SandBed:
         ix, iz = self.site_of(probe)
         blocked = iz < 0
         inside = (ix >= 0) & (ix < self.ncol) & (iz >= 0) & (iz < self.nrow)
-        blocked[inside] |= occ[ix[inside], iz[inside]]
+        blocked[inside] |= (occ | self.blocked)[ix[inside], iz[inside]]
         st.pos[sus[~blocked], 1] = z_new[~blocked]
+
+    def _keep_in_water(self, start, nbr):
+        """Suspended grains are carried by water only: out of the water (see AIR_FRACTION)
+        a grain's upward velocity is removed (it falls, keeping its horizontal velocity); a
+        grain with no water neighbour above it rises no faster than the water around it.
+        Returns the mask over particles of the grains out of the water."""
+        st = self.model.state
+        in_air = np.zeros(st.n, bool)
+        sus = np.nonzero(st.kind == sph.SUSPENDED)[0]
+        if sus.size == 0:
+            return in_air
+        wsum = np.zeros(sus.size)
+        top = np.zeros(sus.size)
+        wvz = np.zeros(sus.size)
+        water_around(sus, st.pos, st.vel, st.kind, start, nbr, self.h, self.model.px,
+                     self.model.pz, wsum, top, wvz)
+        air = wsum < AIR_FRACTION * self._w_full
+        cap = np.where(air, 0.0, np.inf)
+        at_top = ~air & (st.pos[sus, 1] >= top)
+        cap[at_top] = np.maximum(wvz[at_top], 0.0)
+        vz = st.vel[sus, 1]
+        held = vz > cap
+        st.vel[sus[held], 1] = cap[held]
+        self.held_down += int(held.sum())
+        in_air[sus[air]] = True
+        return in_air
 
     def _surface_sites(self, occ):
         up = np.zeros_like(occ)
@@ -370,11 +475,12 @@ class SandBed:
 
     def _detach(self, occ, site, start, nbr, dt):
         st = self.model.state
-        surf = self._surface_sites(occ) & (site >= 0)
+        solid = occ | self.blocked
+        surf = self._surface_sites(solid) & (site >= 0)
         ix, iz = np.nonzero(surf)
         if ix.size == 0:
             return 0
-        nrm, theta = self._normal(occ, ix, iz)
+        nrm, theta = self._normal(solid, ix, iz)
         idx = site[ix, iz]
         u = np.zeros((idx.size, 2))
         wsum = np.zeros(idx.size)
@@ -386,6 +492,7 @@ class SandBed:
             self.last_ratio = r
             self.max_ratio = max(self.max_ratio, r)
         above = wet & (ut > ubc)
+        piped = self._piping(idx, ix, iz, site, dt)
         if self.instant:
             go = above
         else:
@@ -395,7 +502,10 @@ class SandBed:
             acc = self.pick[ix, iz] + self.pick_rate * excess ** 1.5 * dt
             self.pick[ix, iz] = acc
             go = acc >= 1.0
-            self.pick[ix[go], iz[go]] = 0.0
+        go |= piped
+        self.pick[ix[go], iz[go]] = 0.0
+        self.exit_gradient[ix[go], iz[go]] = 0.0
+        self.piped += int(piped.sum())
         if not go.any():
             return 0
         i = idx[go]
@@ -406,6 +516,38 @@ class SandBed:
         for k, n in zip(i, nrm[go]):
             self._entrain(k, n)
         return int(go.sum())
+
+    def _piping(self, idx, ix, iz, site, dt):
+        """Mask of the surface grains ``idx`` (at sites ``ix``, ``iz``) whose upward seepage
+        gradient reaches i_c (see the module docstring); records the largest gradient. The
+        gradient of the head h = P/(rho0 g) + z is taken between the grain and the sand two
+        sites below it (one where the layer ends there), i = (h_below - h)/(m dx), and
+        averaged over ``sand.piping_time`` at each site (:attr:`exit_gradient`)."""
+        st = self.model.state
+        i_up = np.zeros(idx.size)
+        done = np.zeros(idx.size, bool)
+        rg = self.model.rho0 * self.g
+        for m in (2, 1):
+            k = iz - m
+            ok = ~done & (k >= 0)
+            below = np.full(idx.size, -1, np.int64)
+            below[ok] = site[ix[ok], k[ok]]
+            ok &= below >= 0
+            if self.model.state.p.size and rg > 0.0:
+                dh = ((st.p[below[ok]] - st.p[idx[ok]]) / rg
+                      + st.pos[below[ok], 1] - st.pos[idx[ok], 1])
+                i_up[ok] = dh / (m * self.dx)
+            done |= ok
+        g = self.exit_gradient[ix, iz]
+        g += (i_up - g) * min(1.0, dt / self.piping_time)
+        self.exit_gradient[ix, iz] = g
+        i_up = g
+        top = float(i_up.max()) if i_up.size else 0.0
+        self.last_exit_gradient = top
+        self.max_exit_gradient = max(self.max_exit_gradient, top)
+        if not self.piping or rg <= 0.0:
+            return np.zeros(idx.size, bool)
+        return i_up >= self.i_crit
 
     def _entrain(self, i, n):
         """A detached grain trades places with the water particle one spacing out along the
@@ -433,7 +575,7 @@ class SandBed:
             st.pos[j] = st.pos[i]
         st.pos[i] = target
 
-    def _deposit(self, occ, site):
+    def _deposit(self, occ, site, in_air=None):
         st = self.model.state
         sus = np.nonzero(st.kind == sph.SUSPENDED)[0]
         if sus.size == 0:
@@ -441,7 +583,7 @@ class SandBed:
         ix, iz = self.site_of(st.pos[sus])
         ok = (ix >= 0) & (ix < self.ncol) & (iz >= 0) & (iz < self.nrow)
         sus, ix, iz = sus[ok], ix[ok], iz[ok]
-        free = ~occ[ix, iz]
+        free = ~(occ[ix, iz] | self.blocked[ix, iz])
         below = np.where(iz > 0, occ[ix, np.maximum(iz - 1, 0)], True)
         cand = free & below
         if not cand.any():
@@ -451,6 +593,8 @@ class SandBed:
         _, ubc = self._threshold(nrm, theta, st.vel[sus])
         speed = np.hypot(st.vel[sus, 0], st.vel[sus, 1])
         slow = speed < ubc
+        if in_air is not None:
+            slow |= in_air[sus]               # landed out of the water: nothing carries it
         n = 0
         for i, a, b in zip(sus[slow], ix[slow], iz[slow]):
             if occ[a, b]:
@@ -459,6 +603,7 @@ class SandBed:
             st.kind[i] = sph.SAND
             st.vel[i] = 0.0
             self.pick[a, b] = 0.0
+            self.exit_gradient[a, b] = 0.0
             occ[a, b] = True
             site[a, b] = i
             n += 1
@@ -503,7 +648,7 @@ class SandBed:
             before = moved
             for i, j in zip(src.tolist(), dst.tolist()):
                 ki, kj = H[i] - 1, H[j]
-                if kj >= self.nrow or ki < 0:
+                if kj >= self.nrow or ki < 0 or self.blocked[j, kj]:
                     continue
                 p = site[i, ki]
                 if p < 0:
@@ -534,12 +679,18 @@ class SandBed:
         return (self.columns(), self.z0 + hb * self.dx, self.z0 + self.h0 * self.dx)
 
     def scour(self):
-        """Maximum scour depth (initial minus current bed) [m] and its x; ridge height."""
-        x, zb, zb0 = self.profile()
-        depth = zb0 - zb
+        """Maximum scour depth (initial minus current bed) [m] and its x; ridge height; and
+        ``bottom_reached``: a column that held sand is empty to the bottom of the layer, so
+        the maximum depth is only a lower bound (the hole would go deeper in a deeper layer).
+        """
+        occ, _ = self._grid()
+        hb = self._heights(occ)
+        x = self.columns()
+        depth = (self.h0 - hb) * self.dx
         k = int(np.argmax(depth))
         return dict(max_depth=float(depth[k]), x_at_max=float(x[k]),
-                    max_ridge=float(max(0.0, -depth.min())))
+                    max_ridge=float(max(0.0, -depth.min())),
+                    bottom_reached=bool(np.any((hb == 0) & (self.h0 > 0))))
 
     def n_total(self):
         """Grains in the model (bed + suspended) + exported."""

@@ -62,7 +62,7 @@ LEVELS = {'running': 'OK', 'ok': 'OK', 'interrupted': 'WARN', 'degraded': 'WARN'
 
 def driving_kind(cfg):
     """'inflow' or 'water_level' for a scour case configuration, else None."""
-    if cfg.get('case') == 'vertical_jet':
+    if cfg.get('case') in ('vertical_jet', 'pipeline_scour'):
         return 'inflow'
     if cfg.get('case') == 'seawall_overflow':
         return cfg.get('seawall.forcing', 'water_level')

@@ -235,6 +235,7 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
     model = case.model
     st = model.state
     n_fluid = int(np.count_nonzero(st.kind == sph.FLUID))
+    water_count = {'initial': n_fluid, 'max': n_fluid}
     scour = hasattr(case, 'bed')
     if forcing is not None and not scour:
         raise ConfigError(f'case {cfg["case"]!r} takes no input; only the scour cases do')
@@ -263,6 +264,8 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
         for msg in found:
             echo(f'state check failed: {msg}; the run will end as degraded')
     series = []
+    # bed profiles at the case's comparison times (Mao's pipeline: 11, 18, 25 s)
+    snap_times = sorted(getattr(case, 'profile_times', ())) if scour and out_dir else []
     iters, residuals, dts = [], [], []
     timings = {}
     amg_setups = 0
@@ -285,11 +288,15 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
         row = {'t': float(st.t), 'step': int(st.step), 'wall_s': time.perf_counter() - t0}
         row.update(last)
         row['particles_outside'] = model.particles_outside()
+        water_count['max'] = max(water_count['max'],
+                                 int(np.count_nonzero(model.state.kind == sph.FLUID)))
         row.update({k: float(v) for k, v in case.observe(model).items()})
         if st.step > 0:
             check(checks.check_row(row, st.t))
         row['water_checks_ok'] = float(checks.state == 'ok')
         series.append(row)
+        while snap_times and st.t >= snap_times[0] - 1e-9:
+            write_profile_csv(os.path.join(out_dir, f'profile_{snap_times.pop(0):g}s.csv'), case)
         if live is not None:
             live.add(row)
         sinks.call('output', case, row)
@@ -405,7 +412,11 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
         'simulated_time': sim_time,
         'steps': steps,
         'particles': int(st.n),
+        # water particles at the end (a field twin starts dry: 0 at t = 0), at the start and
+        # the most at any output
         'fluid_particles': int(np.count_nonzero(case.model.state.kind == sph.FLUID)),
+        'fluid_particles_initial': water_count['initial'],
+        'fluid_particles_max': water_count['max'],
         'setup_time_s': setup_s,
         'wall_time_s': wall,
         'first_step_s': first_step_s,
@@ -430,6 +441,8 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
     }
     if scour:
         summary['scour'] = scour_summary(case)
+    if case.name == 'pipeline_scour':
+        summary['validation'] = pipeline_comparison(series)
         if forcing is not None:
             summary['forcing'] = forcing.describe()
     if sup is not None:
@@ -506,6 +519,8 @@ def write_outputs(out_dir, summary, series, case):
     plot_series(os.path.join(out_dir, 'series.png'), series, case.name)
     if case.name == 'dam_break':
         plot_dam_break_front(os.path.join(out_dir, 'front.png'), series, case)
+    if case.name == 'pipeline_scour':
+        plot_pipeline_scour(os.path.join(out_dir, 'scour_vs_mao1986.png'), series, case)
     if hasattr(case, 'bed'):
         write_profile_csv(os.path.join(out_dir, 'profile.csv'), case)
         plot_profile(os.path.join(out_dir, 'profile.png'), case)
@@ -531,6 +546,9 @@ def scour_summary(case):
         width = float(x[hi] - x[lo] + case.bed.dx)
     n0, n = case.bed.n_initial, case.bed.n_total()
     return {'max_depth': sc['max_depth'], 'x_at_max': sc['x_at_max'],
+            'bottom_reached': sc['bottom_reached'],
+            'max_depth_meaning': ('at least (the hole reached the bottom of the sand layer)'
+                                  if sc['bottom_reached'] else 'the depth of the hole'),
             'max_ridge': sc['max_ridge'], 'width_at_half_depth': width,
             'sand_initial': n0, 'sand_now': n, 'sand_mass_error': (n - n0) / n0,
             'suspended': case.bed.n_suspended(), 'exported': case.bed.exported,
@@ -566,7 +584,8 @@ def plot_profile(path, case):
     for g in case.geometry():
         ax.plot(g[:, 0], g[:, 1], color='0.4', lw=1)
     sc = case.bed.scour()
-    ax.set_title(f'{case.name}: max scour {100 * sc["max_depth"]:.1f} cm at x = '
+    least = 'at least ' if sc['bottom_reached'] else ''
+    ax.set_title(f'{case.name}: max scour {least}{100 * sc["max_depth"]:.1f} cm at x = '
                  f'{sc["x_at_max"]:.3f} m, t = {st.t:.3g} s')
     ax.set_xlabel('x [m]')
     ax.set_ylabel('z [m]')
@@ -700,7 +719,7 @@ def plot_dam_break_front(path, series, case):
     from isph_twin.cases import validation_data
     fig = _figure(7.0, 5.0)
     ax = fig.add_subplot(1, 1, 1)
-    for name, marker in zip(validation_data.names(), 'osd^'):
+    for name, marker in zip(validation_data.names('surge_front'), 'osd^'):
         T, Z = validation_data.load(name)
         ax.plot(T, Z, marker, mfc='none', label=validation_data.label(name))
     T = [r['T'] for r in series]
@@ -713,5 +732,62 @@ def plot_dam_break_front(path, series, case):
     ax.set_title('dam break: surge front')
     ax.grid(True, alpha=0.3)
     ax.legend(loc='upper left', fontsize='small')
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+# Mao (1986) comparison bands (issue: S/D within 20 % for 5 s <= t <= 30 s, plateau within 15 %)
+MAO_WINDOW = (5.0, 30.0)
+MAO_BAND = 0.20
+MAO_PLATEAU = (36.0, 0.91, 0.15)         # from t [s], measured S/D, band
+
+
+def pipeline_comparison(series):
+    """The model's S/D(t) against Mao's measurement: relative errors at the measured times in
+    MAO_WINDOW that the run reached, and the plateau (mean S/D after 36 s) when it got there."""
+    from isph_twin.cases import validation_data
+    tm, sm = validation_data.load('mao1986')
+    t = np.array([r['t'] for r in series])
+    s = np.array([r.get('S_over_D', np.nan) for r in series])
+    lo, hi = MAO_WINDOW
+    use = (tm >= lo) & (tm <= min(hi, float(t[-1])))
+    out = {'data': 'Mao 1986 (isph_twin/data/mao1986_pipeline_max_scour_depth.txt)',
+           'window_s': [lo, hi], 'band': MAO_BAND, 'points': int(use.sum())}
+    if use.any():
+        model = np.interp(tm[use], t, s)
+        rel = (model - sm[use]) / sm[use]
+        k = int(np.argmax(np.abs(rel)))
+        out.update(mean_relative_error=float(rel.mean()),
+                   worst_relative_error=float(rel[k]), worst_at_s=float(tm[use][k]),
+                   within_band=bool(np.all(np.abs(rel) <= MAO_BAND)),
+                   model_at={f'{v:g}': float(np.interp(v, t, s))
+                             for v in (5.0, 11.0, 18.0, 25.0, 30.0) if v <= t[-1]})
+    t_p, s_p, band = MAO_PLATEAU
+    if t[-1] >= t_p + 5.0:
+        plateau = float(np.nanmean(s[t >= t_p]))
+        out['plateau'] = {'model': plateau, 'measured': s_p, 'band': band,
+                          'within_band': bool(abs(plateau - s_p) <= band * s_p)}
+    return out
+
+
+def plot_pipeline_scour(path, series, case):
+    """S/D(t) of the run with Mao's measurement and its +-20 % band."""
+    from isph_twin.cases import validation_data
+    tm, sm = validation_data.load('mao1986')
+    fig = _figure(7.0, 4.5)
+    ax = fig.add_subplot(1, 1, 1)
+    ax.fill_between(tm, (1 - MAO_BAND) * sm, (1 + MAO_BAND) * sm, color='0.85',
+                    label=f'measured +-{100 * MAO_BAND:.0f} %')
+    ax.plot(tm, sm, 'ko', mfc='none', ms=4, label=validation_data.label('mao1986'))
+    t = [r['t'] for r in series]
+    ax.plot(t, [r.get('S_over_D', np.nan) for r in series], 'C3-',
+            label=f'ISPH, D/dx = {case.info["D_over_dx"]:.0f}')
+    ax.axvspan(*MAO_WINDOW, color='C0', alpha=0.05)
+    ax.set_xlabel('t [s]')
+    ax.set_ylabel('S/D (maximum scour depth / pipe diameter)')
+    ax.set_title('scour below a pipeline (Mao 1986): D = 5 cm, U = '
+                 f'{case.info["U"]:.2f} m/s')
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc='lower right', fontsize='small')
     fig.tight_layout()
     fig.savefig(path)

@@ -179,6 +179,7 @@ class Runner:
         self.ppe_residual = float('nan')
         self.n_particles = len(twin.particles()['kind'])
         self.max_depth = float('nan')
+        self.bottom_reached = False
         self.checks = self._new_checks()
         self.accepted = 0
         self.rejected = 0
@@ -311,6 +312,7 @@ class Runner:
             ('ppe_iterations', self.ppe_iterations),
             ('ppe_residual', self.ppe_residual),
             ('max_scour_depth', self.max_depth),
+            ('max_scour_depth_is_lower_bound', self.bottom_reached),
             ('forcing', _values_text(self.forcing)),
             ('rejected_inputs', rejected),
             ('rejected_by', ' '.join(f'{k}={v}' for k, v in sorted(by.items()))),
@@ -616,6 +618,7 @@ class Runner:
         if self._due('scour', s['node.scour_rate'], now, force):
             sc = self.tw.scour()
             self.max_depth = float(sc['max_depth'])
+            self.bottom_reached = bool(sc.get('bottom_reached', False))
             case = getattr(self.tw, 'case', None)
             if self.steps and hasattr(case, 'observe'):
                 self._warn_checks(self.checks.check_row(case.observe(), self.sim_t))

@@ -5,9 +5,9 @@ written atomically (a temporary file in the same folder, fsync, ``os.replace``),
 everything that evolves:
 
 - the particle state (every :attr:`State.FIELDS` array, in the current order) and its t, step;
-- the inlet (its scalars and arrays), the bed (pick-up accumulators, its scalars: exported
-  grains, velocity ratios; its counts), the case's scalars (input values, removed water, idle
-  time), the model's counters, the twin's step counters;
+- the inlet (its scalars and arrays), the bed (pick-up accumulators, averaged exit gradients,
+  its scalars: exported grains, velocity ratios; its counts), the case's scalars (input
+  values, removed water, idle time), the model's counters, the twin's step counters;
 - the pressure solver's multigrid hierarchy (``rs_numba``) with its age, so that a resumed run
   repeats the uninterrupted one bit for bit (the hierarchy otherwise is rebuilt at the first
   step after a restore, which re-sorts the particles and changes the round-off);
@@ -112,6 +112,7 @@ def capture(twin):
     model = case['model']
     arrays = {f'state.{name}': np.ascontiguousarray(a) for name, a in model['state'].items()}
     arrays['bed.pick'] = np.ascontiguousarray(case['bed']['pick'])
+    arrays['bed.exit_gradient'] = np.ascontiguousarray(case['bed']['exit_gradient'])
     for k, v in case['inlet']['arrays'].items():
         arrays[f'inlet.{k}'] = v
     ppe = model['ppe']
@@ -345,6 +346,10 @@ def restore_into(twin, path, check_config=True):
     if pick is None or pick.shape != c.bed.pick.shape or pick.dtype != np.float64 \
             or not np.isfinite(pick).all():
         raise CheckpointError(f'{p}: bed.pick is missing or does not fit this bed')
+    # (checkpoints written before the piping criterion have none: it starts from zero)
+    grad = arrays.get('bed.exit_gradient', np.zeros_like(c.bed.pick))
+    if grad.shape != c.bed.pick.shape or grad.dtype != np.float64 or not np.isfinite(grad).all():
+        raise CheckpointError(f'{p}: bed.exit_gradient does not fit this bed')
     inlet_class = type(c.inlet).__name__
     if _need(meta, p, 'inlet_class', types=str) != inlet_class:
         raise CheckpointError(f'{p}: the checkpoint has a {meta["inlet_class"]} inlet, this '
@@ -379,7 +384,8 @@ def restore_into(twin, path, check_config=True):
     twin.load_state_dict({
         'case': {'scalars': case, 'model': model,
                  'inlet': {'class': inlet_class, 'scalars': inlet, 'arrays': inlet_arrays},
-                 'bed': {'scalars': bed, 'counts': counts, 'pick': pick}},
+                 'bed': {'scalars': bed, 'counts': counts, 'pick': pick,
+                         'exit_gradient': grad}},
         'steps': steps, 'idle_steps': idle_steps})
     return meta
 

@@ -24,7 +24,7 @@ from isph_twin import params
 from isph_twin.cases import build
 from isph_twin.twin.forcing import check_input
 
-SCOUR_CASES = ('vertical_jet', 'seawall_overflow')
+SCOUR_CASES = ('vertical_jet', 'seawall_overflow', 'pipeline_scour')
 
 
 @dataclass

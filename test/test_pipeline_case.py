@@ -1,0 +1,108 @@
+"""The pipeline scour case (Mao 1986; config/pipeline_scour.yaml) at a coarse spacing
+(D/dx = 5, 1.5 s): its geometry (the pipe rests on the bed, no water inside it, the sites it
+covers are kept free of sand), the periodic channel's drive holding the mean current at its
+target, no wall crossing, exact sand conservation, its input checks, the profiles written at
+the comparison times and the comparison with Mao's measured S/D(t)."""
+
+import os
+
+import numpy as np
+import pytest
+
+from isph_twin import params
+from isph_twin.cases import build
+from isph_twin.cases import validation_data
+from isph_twin.core import sph
+from isph_twin.offline import runner
+
+CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config', 'pipeline_scour.yaml')
+
+
+def _cfg(**over):
+    cfg = params.load_config(CONFIG)
+    cfg.update({'solver.dx': 0.01, 'solver.dt_max': 0.002, 'pipeline.length': 0.6,
+                'pipeline.sand_upstream': 0.2, 'pipeline.sand_downstream': 0.3,
+                'pipeline.bed_depth': 0.05, 'pipeline.ramp_time': 0.5})
+    cfg.update(over)
+    return params.validate(cfg)
+
+
+@pytest.fixture(scope='module')
+def case():
+    return build('pipeline_scour', _cfg())
+
+
+def test_geometry(case):
+    st = case.state
+    D, dx = case.D, case.info['dx']
+    r = np.hypot(st.pos[:, 0], st.pos[:, 1] - D / 2)
+    water = st.kind == sph.FLUID
+    pipe = (st.kind == sph.WALL) & (r < D / 2)
+    assert pipe.sum() == pytest.approx(np.pi * D * D / 4 / dx ** 2, rel=0.15)
+    assert r[pipe].max() == pytest.approx(D / 2 - dx / 2, rel=1e-9)
+    assert st.pos[pipe, 1].min() > 0.0                 # resting on the bed, not in it
+    assert r[water].min() >= D / 2 + 0.25 * dx - 1e-12
+    assert st.pos[water, 1].min() > 0.0 and st.pos[water, 1].max() < case.Hw
+    # normals of the pipe point from the water into it
+    n = st.normal[pipe]
+    radial = (st.pos[pipe] - [0.0, D / 2]) / np.maximum(r[pipe, None], 1e-12)
+    ring = r[pipe] > 0.25 * dx
+    assert np.allclose(np.sum(n[ring] * radial[ring], axis=1), -1.0)
+    bed = case.bed
+    assert bed.blocked.any()
+    c = bed.centre(*np.nonzero(bed.blocked))
+    assert np.all(np.hypot(c[:, 0], c[:, 1] - D / 2) < D / 2 + dx / 2)
+    assert np.all(c[:, 1] > 0.0)
+
+
+def test_current_is_held_and_walls_hold():
+    case = build('pipeline_scour', _cfg())
+    crossed = 0
+    while case.t < 1.5:
+        r = case.step()
+        crossed += r.crossed
+    obs = case.observe()
+    assert obs['mean_velocity'] == pytest.approx(0.35, rel=0.02)
+    assert obs['max_speed'] > 0.35                     # the flow speeds up over the pipe
+    assert crossed == 0
+    assert case.bed.n_total() == case.bed.n_initial
+    occ, _ = case.bed._grid()
+    assert not (occ & case.bed.blocked).any()
+    assert np.isfinite(case.state.vel).all()
+
+
+def test_input_checks(case):
+    case.check_input('inflow', (0.3, 0.0, 0.0))
+    for bad in ((-0.1, 0.0, 0.0), (0.3, 0.0, 0.1), (float('nan'), 0.0, 0.0), (11.0, 0.0, 0.0)):
+        with pytest.raises(ValueError):
+            case.check_input('inflow', bad)
+    with pytest.raises(ValueError, match='current'):
+        case.check_input('water_level', (0.2,))
+
+
+def test_profiles_at_the_comparison_times_and_the_validation_block(tmp_path, monkeypatch):
+    from isph_twin.cases.scour import PipelineScour
+    monkeypatch.setattr(PipelineScour, 'profile_times', (0.1, 0.2))
+    cfg = _cfg(**{'output_interval': 0.05})
+    s = runner.run_case(cfg, out_dir=str(tmp_path), duration=0.25, progress=False)
+    assert s['status'] == 'ok', s['message']
+    for t in ('0.1', '0.2'):
+        rows = (tmp_path / f'profile_{t}s.csv').read_text().splitlines()
+        assert rows[0] == 'x,zb0,zb,scour_depth' and len(rows) == 1 + 50
+    assert (tmp_path / 'scour_vs_mao1986.png').stat().st_size > 10_000
+    assert s['validation']['points'] == 0               # the run ends before t = 5 s
+    assert s['scour']['bottom_reached'] is False
+
+
+def test_comparison_with_mao():
+    tm, sm = validation_data.load('mao1986')
+    order = np.argsort(tm)                  # two digitized points are out of time order
+    t = np.unique(np.concatenate([np.linspace(0.0, 30.0, 121), tm[tm <= 30.0]]))
+    exact = [{'t': v, 'S_over_D': float(np.interp(v, tm[order], sm[order]))} for v in t]
+    c = runner.pipeline_comparison(exact)
+    assert c['points'] == int(np.count_nonzero((tm >= 5.0) & (tm <= 30.0)))
+    assert c['within_band'] and abs(c['worst_relative_error']) < 1e-9
+    high = [dict(r, S_over_D=1.3 * r['S_over_D']) for r in exact]
+    c = runner.pipeline_comparison(high)
+    assert not c['within_band'] and c['worst_relative_error'] == pytest.approx(0.3, rel=0.05)
+    assert 'plateau' not in c                           # 30 s does not reach it
