@@ -403,6 +403,67 @@ def test_unknown_schemas_and_encodings_are_skipped_with_a_warning(tmp_path):
     assert 'does not decode' in text and path in text and 'byte' in text
 
 
+@pytest.mark.parametrize('compression', ['lz4', 'zstd', 'none'])
+def test_chunks_of_the_mcap_writer_read_back_and_a_damaged_one_is_skipped(tmp_path,
+                                                                          compression):
+    """bagio reads through the mcap library: a file of mcap.writer's small chunks reads back
+    whole, each chunk's messages in log-time order; a chunk damaged in the middle is skipped
+    with a warning naming its byte and the chunks after it are read, from the summary and,
+    without one, from a scan."""
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType
+    from mcap.writer import Writer
+    path = str(tmp_path / f'{compression}.mcap')
+    with open(path, 'wb') as f:
+        w = Writer(f, chunk_size=400, compression=CompressionType[compression.upper()])
+        w.start(profile='ros2', library='test')
+        sid = w.register_schema('std_msgs/msg/Float64', 'ros2msg', b'float64 data\n')
+        cid = w.register_channel('/level', 'cdr', sid)
+        w.add_metadata('isph_twin_config', {'solver.dx': '0.01'})
+        for i in range(200):
+            t = 10 * (i ^ 1)                    # pairs written out of time order
+            w.add_message(cid, t, serialize_message(Float64(data=float(i))), t, i)
+        w.finish()
+    with open(path, 'rb') as f:
+        data = f.read()
+        f.seek(0)
+        chunks = sorted(c.chunk_start_offset for c in make_reader(f).get_summary().chunk_indexes)
+    assert len(chunks) >= 5
+
+    def read(p):
+        warnings = []
+        with bagio.open_bag(p, warn=warnings.append) as b:
+            got = [(m.pos, m.t_ns, m.msg.data) for m in b.messages()]
+            info = ([f.has_summary for f in b._files], b.message_count, b.metadata,
+                    b.topics['/level'].type)
+        return got, info, warnings
+
+    got, info, warnings = read(path)
+    assert warnings == [] and info == ([True], 200, {'isph_twin_config': {'solver.dx': '0.01'}},
+                                       'std_msgs/msg/Float64')
+    assert sorted(v for _, _, v in got) == [float(i) for i in range(200)]
+    assert sorted({p for p, _, _ in got}) == chunks         # a message's pos is its chunk's
+    by_chunk = {p: [(t, v) for q, t, v in got if q == p] for p in chunks}
+    assert all([t for t, _ in ms] == sorted(t for t, _ in ms) for ms in by_chunk.values())
+    assert any([v for _, v in ms] != sorted(v for _, v in ms) for ms in by_chunk.values())
+
+    mid = chunks[len(chunks) // 2]
+    end = mid + 9 + struct.unpack_from('<Q', data, mid + 1)[0]
+    bad = bytearray(data)
+    bad[end - 3] ^= 0xFF                        # in the chunk's (compressed) data
+    want = [m for m in got if m[0] != mid]
+    for name, damaged in (('bad', bad), ('bad_cut', bad[:-30])):   # -30: no footer, a scan
+        p = str(tmp_path / f'{name}.mcap')
+        with open(p, 'wb') as f:
+            f.write(damaged)
+        got2, info2, warnings2 = read(p)
+        assert got2 == want, name
+        assert info2[0] == [name == 'bad']
+        assert any(f'{p}: chunk at byte {mid} ' in w for w in warnings2), warnings2
+        assert all(p in w and 'byte' in w for w in warnings2), warnings2
+        assert max(pos for pos, _, _ in got2) == chunks[-1]  # read on after the bad chunk
+
+
 def test_wrong_forcing_type_is_a_clear_error(tmp_path):
     with record.Recorder(tmp_path, 'w') as rec:
         rec.write('water_level', Float64(data=1.0), 0)

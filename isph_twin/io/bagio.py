@@ -1,7 +1,12 @@
 """Reading rosbag2 MCAP bags: a bag folder (``metadata.yaml`` + ``.mcap`` files) or one file.
 
-The MCAP records are parsed here, directly (the format is a flat list of length-prefixed
-records), so that every problem can be reported with the file and the byte where it is:
+The MCAP records are parsed by the ``mcap`` library: its stream reader
+(:class:`mcap.stream_reader.StreamReader`, chunks emitted whole) reads the records of the data
+and summary sections, :func:`mcap.stream_reader.breakup_chunk` decompresses a chunk, checks its
+CRC and parses the records inside it, :class:`mcap.reader.SeekingReader` checks the magic and
+reads the header. This module walks the file record by record (it takes each record's byte
+position and length before handing it to the library), so that every problem is reported with
+the file and the byte where it is:
 
 - a file that is not MCAP, an unreadable ``metadata.yaml``, a listed file that is missing:
   :class:`BagError` (one line: file, position, what);
@@ -9,16 +14,21 @@ records), so that every problem can be reported with the file and the byte where
   record ends; everything before it is read (a recording loses at most its open chunk);
 - a corrupt record or chunk (bad length, CRC or compression), an unknown schema or encoding, a
   type whose Python package is missing, a message that does not decode: a warning naming the
-  file and byte, and that part is skipped;
+  file and byte, and that part is skipped (reading goes on after it);
 - a forcing topic of the wrong type (:func:`read_forcing`): :class:`BagError`.
+
+Damage inside a chunk is found by its CRC: the whole chunk is skipped. A chunk written without
+a CRC (0) is taken as the library parses it (a record inside it that runs past its end can give
+a short message, or the chunk is skipped). The data section's CRC is not checked.
 
 Messages come in file order, each chunk's messages sorted by log time (rosbag2 and this
 project's recorder write chunks in time order). Topics, counts and times come from the summary
-section when it is intact, otherwise from a scan of the data.
+section when it is intact (its CRC is checked), otherwise from a scan of the data.
 """
 
 from collections import namedtuple
 import glob
+import io
 import logging
 import mmap
 import os
@@ -26,23 +36,54 @@ import re
 import struct
 import zlib
 
+from mcap.exceptions import McapError
+from mcap.opcode import Opcode
+from mcap.reader import SeekingReader
+from mcap.records import Channel
+from mcap.records import Chunk
+from mcap.records import Footer
+from mcap.records import Header
+from mcap.records import Message
+from mcap.records import Metadata
+from mcap.records import MetadataIndex
+from mcap.records import Schema
+from mcap.records import Statistics
+from mcap.stream_reader import breakup_chunk
+from mcap.stream_reader import CRCValidationError
+from mcap.stream_reader import StreamReader
 import numpy as np
 import yaml
 
 MAGIC = b'\x89MCAP0\r\n'
-OP_NAMES = {
-    0x01: 'Header', 0x02: 'Footer', 0x03: 'Schema', 0x04: 'Channel', 0x05: 'Message',
-    0x06: 'Chunk', 0x07: 'MessageIndex', 0x08: 'ChunkIndex', 0x09: 'Attachment',
-    0x0A: 'AttachmentIndex', 0x0B: 'Statistics', 0x0C: 'Metadata', 0x0D: 'MetadataIndex',
-    0x0E: 'SummaryOffset', 0x0F: 'DataEnd',
-}
+OP_NAMES = {int(op): op.name.title().replace('_', '') for op in Opcode}    # 0x06: 'Chunk'
+FOOTER_SIZE = 9 + 20                # opcode, length, summary start, offset start, CRC
 SCHEMA_ENCODINGS = ('ros2msg', 'ros2idl')
+COMPRESSIONS = ('', 'zstd', 'lz4')
+# the records read (by the library) from the summary section, the data section, and the data
+# section of a file without summary; the others are skipped by their length
+_SUMMARY_OPS = (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.STATISTICS, Opcode.METADATA_INDEX)
+_DATA_OPS = (Opcode.MESSAGE, Opcode.CHUNK, Opcode.SCHEMA, Opcode.CHANNEL)
+_COLLECT_OPS = _DATA_OPS + (Opcode.METADATA, Opcode.HEADER)
 MAX_CHUNK = 1 << 32                 # larger "uncompressed sizes" are taken as corruption
 WATER_LEVEL_TOPIC = '/water_level'
 INFLOW_TOPIC = '/inflow'
 WATER_LEVEL_TYPE = 'geometry_msgs/msg/PointStamped'
 INFLOW_TYPE = 'geometry_msgs/msg/TwistStamped'
 FORCING_TYPES = {WATER_LEVEL_TOPIC: WATER_LEVEL_TYPE, INFLOW_TOPIC: INFLOW_TYPE}
+
+# What the mcap library raises on bytes that are not what a record says they are: its own
+# errors (EndOfFile for a field past the data, RecordLengthLimitExceeded, InvalidMagic), a short
+# field (struct.error), a string that is not UTF-8 (UnicodeDecodeError, a ValueError), a length
+# that does not fit an index (OverflowError).
+_RECORD_ERRORS = (McapError, struct.error, ValueError, OverflowError)
+# ... and on a chunk's data: CRCValidationError (a ValueError), lz4's RuntimeError, zstandard's
+# ZstdError, MemoryError for a zstd frame without a content size (the buffer is the chunk's
+# claimed uncompressed size).
+try:
+    from zstandard import ZstdError as _ZstdError
+except ImportError:                 # pragma: no cover - the mcap library then refuses zstd
+    _ZstdError = McapError
+_CHUNK_ERRORS = _RECORD_ERRORS + (RuntimeError, MemoryError, _ZstdError)
 
 _log = logging.getLogger('isph_twin.io.bagio')
 
@@ -64,60 +105,12 @@ def _default_warn(text):
     _log.warning(text)
 
 
-# ----------------------------------------------------------------------------- record bodies
-class _Body:
-    """Cursor over one record body; every read is bounds-checked."""
-
-    __slots__ = ('mv', 'p', 'end')
-
-    def __init__(self, mv, start, end):
-        self.mv, self.p, self.end = mv, start, end
-
-    def _take(self, n):
-        if n < 0 or self.p + n > self.end:
-            raise _Malformed(f'a field needs {n} bytes at byte {self.p}, the record ends at '
-                             f'byte {self.end}')
-        p = self.p
-        self.p += n
-        return p
-
-    def unpack(self, fmt):
-        p = self._take(struct.calcsize(fmt))
-        return struct.unpack_from(fmt, self.mv, p)
-
-    def u16(self):
-        return self.unpack('<H')[0]
-
-    def u32(self):
-        return self.unpack('<I')[0]
-
-    def u64(self):
-        return self.unpack('<Q')[0]
-
-    def raw(self, n):
-        p = self._take(n)
-        return self.mv[p:p + n]
-
-    def string(self):
-        data = self.raw(self.u32())
-        try:
-            return bytes(data).decode('utf-8')
-        except UnicodeDecodeError:
-            raise _Malformed(f'a string before byte {self.p} is not UTF-8') from None
-
-    def mapping(self):
-        n = self.u32()
-        start = self._take(n)
-        sub = _Body(self.mv, start, start + n)
-        out = {}
-        while sub.p < sub.end:
-            k = sub.string()
-            out[k] = sub.string()
-        return out
-
-    def rest(self):
-        p, self.p = self.p, self.end
-        return self.mv[p:self.end]
+def _why(e):
+    """An exception as text for a warning (some of the library's have no message)."""
+    text = str(e)
+    if isinstance(e, _Malformed):
+        return text
+    return f'{type(e).__name__}: {text}' if text else type(e).__name__
 
 
 class _Channel:
@@ -157,7 +150,11 @@ def parse_qos(text):
 
 # ----------------------------------------------------------------------------- one file
 class McapFile:
-    """One ``.mcap`` file: schemas, channels, metadata, counts; :meth:`iter_messages`."""
+    """One ``.mcap`` file: schemas, channels, metadata, counts; :meth:`iter_raw`.
+
+    The records are read by the ``mcap`` library from the memory-mapped file (or from ``data``,
+    the bytes of a decompressed ``.mcap.zstd``), so that a corrupt length gives a short read
+    rather than a huge allocation."""
 
     def __init__(self, path, warn=_default_warn, data=None):
         self.path = path
@@ -174,14 +171,18 @@ class McapFile:
         self._file = None
         self._map = None
         if data is not None:
-            self._mv = memoryview(data)
+            self._buf = data if isinstance(data, bytes) else bytes(data)
         else:
-            self._mv = self._open()
-        self.size = len(self._mv)
-        if self.size < len(MAGIC) or bytes(self._mv[:len(MAGIC)]) != MAGIC:
-            what = 'empty' if self.size == 0 else 'not an MCAP file (no MCAP magic at byte 0)'
+            self._buf = self._open()
+        self.size = len(self._buf)
+        if self.size == 0:
             self.close()
-            raise BagError(f'{path}: {what}')
+            raise BagError(f'{path}: empty')
+        try:
+            self._seeking = SeekingReader(self._stream(), record_size_limit=self.size)
+        except _RECORD_ERRORS:
+            self.close()
+            raise BagError(f'{path}: not an MCAP file (no MCAP magic at byte 0)') from None
         self.has_summary = self._read_summary()
         if not self.has_summary:
             for _ in self._records(collect=True):
@@ -201,15 +202,20 @@ class McapFile:
         try:
             self._map = mmap.mmap(self._file.fileno(), 0, access=mmap.ACCESS_READ)
         except ValueError:          # empty file
-            return memoryview(b'')
+            return b''
         except OSError as e:
+            self.close()
             raise BagError(f'{self.path}: cannot read: {e.strerror}') from None
-        return memoryview(self._map)
+        return self._map
+
+    def _stream(self):
+        """A seekable stream over the file for the library: the mmap itself (whose read(n)
+        returns at most what is left: a corrupt length is a short read, not an allocation) or
+        a BytesIO sharing the bytes. Every reader here seeks before it reads."""
+        return self._map if self._map is not None else io.BytesIO(self._buf)
 
     def close(self):
-        mv, self._mv = getattr(self, '_mv', None), memoryview(b'')
-        if mv is not None:
-            mv.release()
+        self._buf = b''
         if self._map is not None:
             try:
                 self._map.close()
@@ -220,113 +226,116 @@ class McapFile:
             self._file.close()
             self._file = None
 
+    # --- framing: where a record is (the library parses it)
+    def _frame(self, pos):
+        """(opcode, length) of the record header at ``pos`` (the caller checks 9 bytes)."""
+        return struct.unpack_from('<BQ', self._buf, pos)
+
+    def _reader(self, stream, pos):
+        """The library's record iterator over ``stream`` from ``pos`` (chunks whole)."""
+        stream.seek(pos)
+        return StreamReader(stream, skip_magic=True, emit_chunks=True,
+                            record_size_limit=self.size).records
+
+    def _read_record(self, stream, records, pos, end):
+        """The library's record at ``pos`` (a known opcode, framed to end at ``end``); returns
+        (record, iterator to go on with). _Malformed if it reads past its own end."""
+        if records is None:
+            records = self._reader(stream, pos)
+        else:
+            stream.seek(pos)
+        rec = next(records)
+        if stream.tell() != end:
+            raise _Malformed(f'its fields run to byte {stream.tell()}, the record ends at '
+                             f'byte {end}')
+        return rec, records
+
     # --- summary section
     def _read_summary(self):
-        mv, n = self._mv, self.size
-        foot = n - len(MAGIC) - 29
-        if foot < len(MAGIC) or bytes(mv[n - len(MAGIC):]) != MAGIC or mv[foot] != 0x02:
+        buf, n = self._buf, self.size
+        foot = n - len(MAGIC) - FOOTER_SIZE
+        if foot < len(MAGIC) or buf[n - len(MAGIC):] != MAGIC:
             return False
-        if struct.unpack_from('<Q', mv, foot + 1)[0] != 20:
+        op, length = self._frame(foot)
+        if op != Opcode.FOOTER or length != FOOTER_SIZE - 9:
             return False
-        start, _, crc = struct.unpack_from('<QQI', mv, foot + 9)
+        stream = self._stream()
+        try:
+            footer, _ = self._read_record(stream, None, foot, foot + FOOTER_SIZE)
+        except (_Malformed,) + _RECORD_ERRORS:
+            return False
+        if not isinstance(footer, Footer):
+            return False
+        start, crc = footer.summary_start, footer.summary_crc
         if start == 0 or not len(MAGIC) <= start <= foot:
             return False
-        if crc and zlib.crc32(mv[start:foot + 25]) != crc:
+        # the library does not check the summary CRC: from the summary start through the
+        # footer's summary_offset_start field
+        if crc and zlib.crc32(buf[start:foot + FOOTER_SIZE - 4]) != crc:
             self.warn(f'warning: {self.path}: summary section (byte {start}) fails its CRC; '
                       f'scanning the data section instead')
             return False
-        schemas, channels, metadata, stats = {}, {}, {}, None
+        schemas, channels, indexes, stats = {}, {}, [], None
+        records, pos = None, start
         try:
-            pos = start
             while pos < foot:
-                op, length = struct.unpack_from('<BQ', mv, pos)
+                if foot - pos < 9:
+                    raise _Malformed('its header runs into the footer')
+                op, length = self._frame(pos)
                 end = pos + 9 + length
                 if end > foot:
-                    raise _Malformed(f'record at byte {pos} runs into the footer')
-                body = _Body(mv, pos + 9, end)
-                if op == 0x03:
-                    self._schema(body, schemas)
-                elif op == 0x04:
-                    self._channel(body, channels, pos)
-                elif op == 0x0B:
-                    stats = self._statistics(body)
-                elif op == 0x0D:
-                    off, ln = body.u64(), body.u64()
-                    name = body.string()
-                    metadata[name] = (off, ln)
+                    raise _Malformed(f'it claims {length} bytes and runs into the footer')
+                if op in _SUMMARY_OPS:      # the chunk and attachment indexes are not used
+                    rec, records = self._read_record(stream, records, pos, end)
+                    if isinstance(rec, Schema):
+                        self._schema(rec, schemas)
+                    elif isinstance(rec, Channel):
+                        channels[rec.id] = self._channel(rec, pos)
+                    elif isinstance(rec, Statistics):
+                        stats = rec
+                    elif isinstance(rec, MetadataIndex):
+                        indexes.append(rec)
                 pos = end
-            if stats is None or (stats[0] and not channels):
+            if stats is None or (stats.message_count and not channels):
                 return False
             meta = {}
-            for name, (off, ln) in metadata.items():
-                if off + ln > n or mv[off] != 0x0C:
-                    raise _Malformed(f'metadata index points at byte {off}')
-                body = _Body(mv, off + 9, off + ln)
-                name = body.string()
-                meta[name] = body.mapping()
-        except (_Malformed, struct.error) as e:
-            self.warn(f'warning: {self.path}: summary section unreadable ({e}); scanning the '
-                      f'data section instead')
+            for index in indexes:
+                pos = index.offset
+                op, length = self._frame(pos) if n - pos >= 9 else (None, 0)
+                if op != Opcode.METADATA or pos + index.length > n or pos + 9 + length > n:
+                    raise _Malformed('a metadata index points there, at no Metadata record')
+                rec, _ = self._read_record(stream, None, pos, pos + 9 + length)
+                meta[rec.name] = dict(rec.metadata)
+        except (_Malformed,) + _RECORD_ERRORS as e:
+            self.warn(f'warning: {self.path}: summary section unreadable (record at byte {pos}: '
+                      f'{_why(e)}); scanning the data section instead')
             return False
         self.schemas, self.channels, self.metadata = schemas, channels, meta
-        count, t0, t1, self.counts = stats
-        if count:
-            self.start_ns, self.end_ns = t0, t1
-        hdr = self._header_record()
-        if hdr:
-            self.profile, self.library = hdr
+        self.counts = dict(stats.channel_message_counts)
+        if stats.message_count:
+            self.start_ns, self.end_ns = stats.message_start_time, stats.message_end_time
+        try:
+            hdr = self._seeking.get_header()
+        except _RECORD_ERRORS:
+            hdr = None
+        if isinstance(hdr, Header):
+            self.profile, self.library = hdr.profile, hdr.library
         return True
 
-    def _header_record(self):
-        try:
-            op, length = struct.unpack_from('<BQ', self._mv, len(MAGIC))
-            if op != 0x01:
-                return None
-            body = _Body(self._mv, len(MAGIC) + 9, min(self.size, len(MAGIC) + 9 + length))
-            return body.string(), body.string()
-        except (_Malformed, struct.error):
-            return None
-
-    # --- record bodies
+    # --- records (parsed by the library)
     @staticmethod
-    def _schema(body, schemas):
-        sid = body.u16()
-        name = body.string()
-        encoding = body.string()
-        data = bytes(body.raw(body.u32()))
+    def _schema(rec, schemas):
         try:
-            text = data.decode('utf-8')
+            text = bytes(rec.data).decode('utf-8')
         except UnicodeDecodeError:
             text = ''
-        if sid:
-            schemas[sid] = (name, encoding, text)
+        if rec.id:
+            schemas[rec.id] = (rec.name, rec.encoding, text)
 
     @staticmethod
-    def _channel(body, channels, pos):
-        cid = body.u16()
-        schema_id = body.u16()
-        topic = body.string()
-        encoding = body.string()
-        meta = body.mapping()
-        channels[cid] = _Channel(cid, topic, encoding, schema_id, meta, pos)
-
-    @staticmethod
-    def _statistics(body):
-        count = body.u64()
-        body.u16()
-        body.u32()
-        body.u32()
-        body.u32()
-        body.u32()
-        t0, t1 = body.u64(), body.u64()
-        n = body.u32()
-        start = body._take(n)
-        sub = _Body(body.mv, start, start + n)
-        counts = {}
-        while sub.p < sub.end:
-            cid = sub.u16()
-            counts[cid] = sub.u64()
-        return count, t0, t1, counts
+    def _channel(rec, pos):
+        return _Channel(rec.id, rec.topic, rec.message_encoding, rec.schema_id,
+                        dict(rec.metadata), pos)
 
     # --- data section
     def _count(self, cid, t):
@@ -338,8 +347,10 @@ class McapFile:
         """Yield (channel id, log time, data, pos) from the data section; warn and stop at
         truncation or a record that cannot be framed; warn and skip a record that is framed
         but malformed. With ``collect`` the schemas, channels, metadata and counts are kept."""
-        mv, n, path = self._mv, self.size, self.path
-        pos = len(MAGIC)
+        buf, n, path = self._buf, self.size, self.path
+        stream = self._stream()
+        wanted = _COLLECT_OPS if collect else _DATA_OPS
+        records, pos = None, len(MAGIC)
         while True:
             if pos >= n:
                 self.warn(f'warning: {path}: ends at byte {n} without a footer (truncated, '
@@ -349,7 +360,7 @@ class McapFile:
                 self.warn(f'warning: {path}: truncated at byte {pos} (incomplete record '
                           f'header, file ends at byte {n}); read up to there')
                 return
-            op, length = struct.unpack_from('<BQ', mv, pos)
+            op, length = self._frame(pos)
             end = pos + 9 + length
             if op == 0 or (0x10 <= op < 0x80):
                 self.warn(f'warning: {path}: corrupt data at byte {pos} (opcode 0x{op:02x} is '
@@ -360,113 +371,79 @@ class McapFile:
                           f'{pos} claims {length} bytes but the file ends at byte {n} '
                           f'(truncated or corrupt); read up to byte {pos}')
                 return
-            body = _Body(mv, pos + 9, end)
-            try:
-                if op == 0x05:
-                    cid, _, t, _ = body.unpack('<HIQQ')
-                    data = body.rest()
+            rec = None
+            if op in wanted:        # the others (indexes, attachments, user records) are skipped
+                try:
+                    rec, records = self._read_record(stream, records, pos, end)
+                    if isinstance(rec, Chunk) and rec.uncompressed_size > MAX_CHUNK:
+                        raise _Malformed(f'implausible uncompressed size '
+                                         f'{rec.uncompressed_size}')
+                except (_Malformed,) + _RECORD_ERRORS as e:
+                    self.warn(f'warning: {path}: malformed {OP_NAMES[op]} record at byte {pos} '
+                              f'({_why(e)}); skipped')
+                    rec, records = None, None       # a fresh reader at the next record
+            if isinstance(rec, Message):
+                if collect:
+                    self._count(rec.channel_id, rec.log_time)
+                yield rec.channel_id, rec.log_time, rec.data, pos
+            elif isinstance(rec, Chunk):
+                for t, _, cid, data in self._chunk(rec, pos):
                     if collect:
                         self._count(cid, t)
                     yield cid, t, data, pos
-                elif op == 0x06:
-                    yield from self._chunk(body, pos, collect)
-                elif op == 0x03:
-                    self._schema(body, self.schemas)
-                elif op == 0x04:
-                    self._channel(body, self.channels, pos)
-                elif op == 0x0C and collect:
-                    name = body.string()
-                    self.metadata[name] = body.mapping()
-                elif op == 0x01 and collect:
-                    self.profile, self.library = body.string(), body.string()
-            except (_Malformed, struct.error) as e:
-                self.warn(f'warning: {path}: malformed {OP_NAMES.get(op, "record")} record '
-                          f'at byte {pos} ({e}); skipped')
-            if op in (0x02, 0x0F):      # Footer / DataEnd: the data section is over
-                if bytes(mv[n - len(MAGIC):]) != MAGIC:
+            elif isinstance(rec, Schema):
+                self._schema(rec, self.schemas)
+            elif isinstance(rec, Channel):
+                self.channels[rec.id] = self._channel(rec, pos)
+            elif isinstance(rec, Metadata):
+                self.metadata[rec.name] = dict(rec.metadata)
+            elif isinstance(rec, Header):
+                self.profile, self.library = rec.profile, rec.library
+            if op in (Opcode.FOOTER, Opcode.DATA_END):      # the data section is over
+                if buf[n - len(MAGIC):] != MAGIC:
                     self.warn(f'warning: {path}: no footer at the end (truncated after the '
                               f'data section, which ends at byte {end}); all its messages '
                               f'are read')
                 return
             pos = end
 
-    def _chunk(self, body, pos, collect):
+    def _chunk(self, chunk, pos):
+        """The messages of a chunk as (log time, index, channel id, data), sorted by log time;
+        the library decompresses it, checks its CRC and parses its records. A chunk that
+        cannot be read is skipped with a warning."""
         path = self.path
-        _, _, usize, crc = body.unpack('<QQQI')
-        compression = body.string()
-        data = body.raw(body.u64())
-        if usize > MAX_CHUNK:
-            raise _Malformed(f'implausible uncompressed size {usize}')
+        if chunk.compression not in COMPRESSIONS:
+            self.warn(f'warning: {path}: chunk at byte {pos} cannot be read (unknown '
+                      f'compression {chunk.compression!r}); its messages are skipped')
+            return []
         try:
-            raw = _decompress(compression, data, usize)
-        except _Malformed as e:
-            self.warn(f'warning: {path}: chunk at byte {pos} cannot be read ({e}); its '
-                      f'messages are skipped')
-            return
-        if crc and zlib.crc32(raw) != crc:
+            records = breakup_chunk(chunk, validate_crc=True)
+        except CRCValidationError:
             self.warn(f'warning: {path}: chunk at byte {pos} fails its CRC (corrupt); its '
                       f'messages are skipped')
-            return
-        mv, n, p = memoryview(raw), len(raw), 0
+            return []
+        except _CHUNK_ERRORS as e:
+            why = f'{chunk.compression}: {e}' if isinstance(e, (_ZstdError, RuntimeError)) \
+                else _why(e)
+            self.warn(f'warning: {path}: chunk at byte {pos} cannot be read ({why}); its '
+                      f'messages are skipped')
+            return []
         msgs = []
-        while p < n:
-            if n - p < 9:
-                self.warn(f'warning: {path}: chunk at byte {pos}: record framing broken at '
-                          f'offset {p} inside it; rest of the chunk skipped')
-                break
-            op, length = struct.unpack_from('<BQ', mv, p)
-            end = p + 9 + length
-            if end > n:
-                self.warn(f'warning: {path}: chunk at byte {pos}: record at offset {p} inside '
-                          f'it runs past the chunk end; rest of the chunk skipped')
-                break
-            rb = _Body(mv, p + 9, end)
-            try:
-                if op == 0x05:
-                    cid, _, t, _ = rb.unpack('<HIQQ')
-                    msgs.append((t, len(msgs), cid, rb.rest()))
-                elif op == 0x03:
-                    self._schema(rb, self.schemas)
-                elif op == 0x04:
-                    self._channel(rb, self.channels, pos)
-            except (_Malformed, struct.error) as e:
-                self.warn(f'warning: {path}: chunk at byte {pos}: malformed '
-                          f'{OP_NAMES.get(op, "record")} at offset {p} inside it ({e}); '
-                          f'skipped')
-            p = end
+        for rec in records:
+            if isinstance(rec, Message):
+                msgs.append((rec.log_time, len(msgs), rec.channel_id, rec.data))
+            elif isinstance(rec, Schema):
+                self._schema(rec, self.schemas)
+            elif isinstance(rec, Channel):
+                self.channels[rec.id] = self._channel(rec, pos)
         msgs.sort()
-        for t, _, cid, data in msgs:
-            if collect:
-                self._count(cid, t)
-            yield cid, t, data, pos
+        return msgs
 
     def iter_raw(self):
-        """(channel, log time, data, pos) for every message record (file order, each chunk
-        sorted by log time); channel is None for an unknown channel id."""
+        """(channel, channel id, log time, data, pos) for every message record (file order,
+        each chunk sorted by log time); channel is None for an unknown channel id."""
         for cid, t, data, pos in self._records():
             yield self.channels.get(cid), cid, t, data, pos
-
-
-def _decompress(compression, data, usize):
-    if compression == '':
-        raw = bytes(data)
-    elif compression == 'zstd':
-        import zstandard
-        try:
-            raw = zstandard.ZstdDecompressor().decompress(bytes(data), max_output_size=usize)
-        except zstandard.ZstdError as e:
-            raise _Malformed(f'zstd: {e}') from None
-    elif compression == 'lz4':
-        import lz4.frame
-        try:
-            raw = lz4.frame.decompress(bytes(data))
-        except (RuntimeError, ValueError) as e:
-            raise _Malformed(f'lz4: {e}') from None
-    else:
-        raise _Malformed(f'unknown compression {compression!r}')
-    if len(raw) != usize:
-        raise _Malformed(f'decompressed to {len(raw)} bytes, the chunk says {usize}')
-    return raw
 
 
 # ----------------------------------------------------------------------------- bag
