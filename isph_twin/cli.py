@@ -233,10 +233,10 @@ def _run_sinks(args, cfg, forcing):
         cfg['rerun.file'] = rrd
     if url is not None:
         cfg['rerun.connect'] = url
-    from isph_twin.offline import run_outputs
+    from isph_twin.io import sinks as io_sinks
     if rrd is not None or url is not None:
         try:
-            sinks.append(run_outputs.RerunSink(cfg, path=rrd, connect=url))
+            sinks.append(io_sinks.RerunSink(cfg, path=rrd, connect=url))
         except ValueError as e:
             raise UserError(f'--rerun-connect: {e}') from None
         except OSError as e:
@@ -254,10 +254,10 @@ def _run_sinks(args, cfg, forcing):
                          'forcing_topic': d.get('topic') or '(none: missing in the bag)',
                          'bag_start': d['bag_start'], 'bag_t0_ns': d['t0_ns'],
                          'model_t0_ns': d['model_t0_ns']})
-            source = d.get('bag_metadata', {}).get(run_outputs.BAG_RECORD)
+            source = d.get('bag_metadata', {}).get(io_sinks.BAG_RECORD)
         try:
-            sinks.append(run_outputs.McapSink(cfg, mcap_dir, run_info=info,
-                                              source_metadata=source))
+            sinks.append(io_sinks.McapSink(cfg, mcap_dir, run_info=info,
+                                           source_metadata=source))
         except RecordError as e:
             for s in sinks:
                 s.close()

@@ -1,5 +1,5 @@
 """``isph-twin run CASE --bag BAG --mcap DIR --rerun FILE.rrd``: a scour case driven from a bag
-without DDS, recorded into MCAP and Rerun (isph_twin.offline.run_outputs, the runner's sinks).
+without DDS, recorded into MCAP and Rerun (isph_twin.io.sinks, the runner's sinks).
 
 Runs are short windows of the field-scale seawall (config/seawall_overflow_twin.yaml, dx = 0.3
 m) driven by bags/kamaishi_2011 from 1468 s, when the sea is just over the crest. The MCAP is
@@ -22,6 +22,7 @@ import pytest
 from isph_twin import cli
 from isph_twin.io import bagio
 from isph_twin.io import ros_conv
+from isph_twin.io import sinks as io_sinks
 from isph_twin.offline import run_outputs
 from isph_twin.offline import runner
 
@@ -314,9 +315,9 @@ def test_a_failing_sink_does_not_stop_the_run():
     s = runner.run_case(cfg, duration=0.05, progress=False, sinks=[sink])
     assert s['status'] == 'ok' and s['simulated_time'] >= 0.05
     rep = s['outputs']['broken']
-    assert rep['errors'] == runner.MAX_SINK_ERRORS and rep['disabled']
+    assert rep['errors'] == io_sinks.MAX_SINK_ERRORS and rep['disabled']
     assert 'disk full (test)' in rep['last_error']
-    assert sink.outputs == runner.MAX_SINK_ERRORS       # left out after that
+    assert sink.outputs == io_sinks.MAX_SINK_ERRORS       # left out after that
     assert sink.closed >= 1
 
 

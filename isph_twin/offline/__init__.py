@@ -1,3 +1,3 @@
-"""Offline runs: the runner (:mod:`.runner`), its outputs and sinks (:mod:`.run_outputs`: bag
-forcing, MCAP and Rerun sinks, signal stop) and the benchmark (:mod:`.bench`). Imports io/,
-twin/, cases/ and core/, never ros/."""
+"""Offline runs: the runner (:mod:`.runner`), what ``isph-twin run`` adds around it
+(:mod:`.run_outputs`: bag forcing, signal stop) and the benchmark (:mod:`.bench`). The sinks it
+records into are :mod:`isph_twin.io.sinks`. Imports io/, twin/, cases/ and core/, never ros/."""

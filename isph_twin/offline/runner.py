@@ -2,21 +2,10 @@
 ``summary.json``, ``series.csv``, ``config.yaml`` and PNG plots into an output folder.
 
 No ROS, MCAP or Rerun here; :func:`run_case` is what ``isph-twin run`` calls. Recorders and
-viewers plug in as *sinks* (:mod:`isph_twin.offline.run_outputs` has the MCAP and Rerun ones); the
-driving input of a scour case comes in as a *forcing* (e.g. read from a bag).
-
-A sink is any object with a ``name`` and these methods, each optional; the runner calls them in
-the solver's thread, and an exception in one (``Exception``, not ``KeyboardInterrupt``) is
-counted and reported in the summary (``outputs.<name>.errors``, ``last_error``), never raised:
-after :data:`MAX_SINK_ERRORS` of them the sink is closed and left out for the rest of the run.
-
-- ``begin(case)``: once, after the case is built, before the first step;
-- ``step(case, info, wall_s)``: after every step (``info``: the step's report; ``wall_s``:
-  seconds since the stepping started);
-- ``output(case, row)``: at every recorded output (``row``: the series row just recorded);
-- ``end(case, row, status)``: once, after the last step (the last series row, the run status);
-- ``stats()``: a dict for ``summary['outputs'][name]``;
-- ``close()``: always, last (also after an error or an interrupt); must be idempotent.
+viewers plug in as *sinks* (:mod:`isph_twin.io.sinks` has the MCAP and Rerun ones); the
+driving input of a scour case comes in as a *forcing* (e.g. read from a bag). The sink protocol
+and the guard that calls the sinks (an output that fails never stops the run) are in
+:mod:`isph_twin.io.sinks`.
 """
 
 import csv
@@ -32,12 +21,12 @@ import time
 import numpy as np
 
 from isph_twin import params
+from isph_twin.io.sinks import GuardedSinks
 from isph_twin.params import ConfigError
 
 log = logging.getLogger(__name__)
 
 MAX_WARNING_EXAMPLES = 5     # distinct warning messages kept (and printed) per run
-MAX_SINK_ERRORS = 5          # a sink that failed this often is closed and left out
 
 
 class _Warnings:
@@ -69,71 +58,6 @@ class _Warnings:
     def summary(self):
         return {'count': self.count, 'steps_with_warnings': self.steps,
                 'by_kind': dict(self.kinds), 'first': list(self.first)}
-
-
-class _Sinks:
-    """Calls into the sinks, each guarded: errors are counted, never raised (see the module
-    docstring)."""
-
-    def __init__(self, sinks, echo):
-        self.items = [(s, {'errors': 0, 'last_error': None, 'disabled': False})
-                      for s in sinks or ()]
-        self.echo = echo
-
-    def call(self, method, *args):
-        for sink, rep in self.items:
-            fn = getattr(sink, method, None)
-            if fn is None or rep['disabled']:
-                continue
-            try:
-                fn(*args)
-            except Exception as e:      # noqa: B902 (an output must never stop the run)
-                self._failed(sink, rep, method, e)
-
-    def _failed(self, sink, rep, method, e):
-        rep['errors'] += 1
-        rep['last_error'] = f'{method}: {type(e).__name__}: {e}'
-        name = getattr(sink, 'name', type(sink).__name__)
-        if rep['errors'] == 1:
-            self.echo(f'{name} output failed ({rep["last_error"]}); the run goes on')
-        if rep['errors'] >= MAX_SINK_ERRORS:
-            rep['disabled'] = True
-            self.echo(f'{name} output failed {rep["errors"]} times; left out for the rest of '
-                      f'the run')
-            self._close(sink, rep)
-
-    def _close(self, sink, rep):
-        fn = getattr(sink, 'close', None)
-        if fn is None:
-            return
-        try:
-            fn()
-        except Exception as e:          # noqa: B902
-            rep['errors'] += 1
-            rep['last_error'] = f'close: {type(e).__name__}: {e}'
-
-    def close(self):
-        for sink, rep in self.items:
-            self._close(sink, rep)
-
-    def report(self):
-        out = {}
-        for sink, rep in self.items:
-            name = getattr(sink, 'name', type(sink).__name__)
-            doc = {}
-            fn = getattr(sink, 'stats', None)
-            if fn is not None:
-                try:
-                    doc.update(fn())
-                except Exception as e:  # noqa: B902
-                    rep['errors'] += 1
-                    rep['last_error'] = f'stats: {type(e).__name__}: {e}'
-            doc.update(rep)
-            out[name] = doc
-        return out
-
-
-GuardedSinks = _Sinks     # public name: the node guards its outputs the same way
 
 
 def _jsonable(v):
@@ -194,7 +118,7 @@ def run_case(cfg, out_dir=None, duration=None, progress=True, forcing=None, sink
     duration = cfg['duration']
     interval = cfg['output_interval']
     started = datetime.datetime.now(datetime.timezone.utc)
-    guarded = _Sinks(sinks, lambda msg: log.warning(msg))
+    guarded = GuardedSinks(sinks, lambda msg: log.warning(msg))
     try:
         return _run(cfg, out_dir, duration, interval, started, progress, forcing, guarded,
                     stop)
@@ -441,10 +365,10 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
     }
     if scour:
         summary['scour'] = scour_summary(case)
-    if case.name == 'pipeline_scour':
-        summary['validation'] = pipeline_comparison(series)
         if forcing is not None:
             summary['forcing'] = forcing.describe()
+    if case.name == 'pipeline_scour':
+        summary['validation'] = pipeline_comparison(series)
     if sup is not None:
         summary['supervisor'] = sup.diagnostics()
     if cfg['checkpoint.dir'] or cfg['checkpoint.resume']:

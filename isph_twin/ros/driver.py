@@ -642,14 +642,14 @@ class NodeRecording:
     published (diagnostics included), logged at its publish time; the header stamps keep what
     the messages carry (outputs: the simulated time on the input axis). Plus ``/geometry``
     (visualization_msgs/MarkerArray of the outlines) once at the start. A sink of
-    :class:`isph_twin.offline.runner.GuardedSinks`: ``message`` from any thread (the
+    :class:`isph_twin.io.sinks.GuardedSinks`: ``message`` from any thread (the
     recorder locks)."""
 
     name = 'mcap'
 
     def __init__(self, cfg, out_dir, clock_ns, run_info=None):
         from isph_twin.io import record
-        from isph_twin.offline.run_outputs import RUN_RECORD
+        from isph_twin.io.sinks import RUN_RECORD
         meta = {RUN_RECORD: {str(k): str(v) for k, v in (run_info or {}).items()}}
         self.rec = record.from_params(cfg, out_dir=out_dir, metadata=meta)
         self.frame_id = cfg['node.frame_id']
@@ -662,9 +662,9 @@ class NodeRecording:
     def begin(self, case):
         from visualization_msgs.msg import MarkerArray
 
-        from isph_twin.offline.run_outputs import case_geometry
-        from isph_twin.offline.run_outputs import geometry_markers
-        from isph_twin.offline.run_outputs import latched_qos
+        from isph_twin.io.sinks import case_geometry
+        from isph_twin.io.sinks import geometry_markers
+        from isph_twin.io.sinks import latched_qos
         geo = case_geometry(case)
         if geo:
             now = max(0, int(self._clock_ns()))

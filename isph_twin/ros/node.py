@@ -53,7 +53,7 @@ t_ckpt is then the first driving stamp, and ``~/reset`` still goes to the initia
 ``record.dir``: an MCAP bag of every input as received (log time: receive time) and every
 output as published, diagnostics included (log time: publish time; :class:`NodeRecording`).
 ``rerun.file`` / ``rerun.connect``: frames from the worker through
-:class:`isph_twin.offline.run_outputs.RerunSink` (never blocks; drops frames when behind). An
+:class:`isph_twin.io.sinks.RerunSink` (never blocks; drops frames when behind). An
 output that fails is counted (diagnostics ``mcap.errors``, ``rerun.errors``) and closed after 5
 failures; it never stops the node. SIGINT/SIGTERM (:class:`isph_twin.ros.shutdown.GracefulExit` in
 the main thread) end the spin loop; the worker finishes its step and writes its checkpoint,
@@ -236,11 +236,11 @@ class TwinNode(Node):
         behind one guarded caller (an output that fails is counted and, after 5
         failures, closed; it never stops the node), or None."""
         from isph_twin.io.record import RecordError
-        from isph_twin.offline.runner import GuardedSinks
+        from isph_twin.io.sinks import GuardedSinks
         items = []
         try:
             if cfg['rerun.file'] or cfg['rerun.connect']:
-                from isph_twin.offline.run_outputs import RerunSink
+                from isph_twin.io.sinks import RerunSink
                 items.append(RerunSink(cfg))
             if cfg['record.dir']:
                 from isph_twin import __version__
