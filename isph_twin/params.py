@@ -176,6 +176,11 @@ PARAMS = {p.name: p for p in [
     _p('taylor_green.speed', 'm/s', 1.0, 'Initial velocity amplitude U.', 1.0e-6, 100.0),
     _p('taylor_green.reynolds', '-', 100.0,
        'Reynolds number U L / nu; sets the viscosity of this case.', 1.0, 1.0e5),
+    # --- pressure probes (issue 16)
+    _p('probes.points', '-', '',
+       'Pressure probes, "x,z; x,z; ..." [m] in the model frame (on or next to a wall face): '
+       'sampled after every step by kernel interpolation of the water pressure '
+       '(isph_twin.core.probes) and written to probes.csv; empty: none.'),
     # --- scour cases: idling when nothing flows
     _p('idle_speed', 'm/s', 0.01,
        'Scour cases: when the driving inflow is zero and no particle moves faster than this, '

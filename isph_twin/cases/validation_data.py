@@ -1,7 +1,8 @@
 """Measured reference data shipped with the package (``isph_twin/data/``, provenance in its
 README.md): dam-break surge-front positions digitized from Martin & Moyce (1952) and
 Koshizuka & Oka (1996); the maximum scour depth below a pipeline, S/D against t [s], of Mao
-(1986).
+(1986); the dam-break wall pressure p/(rho g H) against T = t sqrt(g/H) of Lobovsky et al.
+(2014).
 
 >>> T, Z = load('martin_moyce_a2.25in')   # T = t sqrt(2g/a), Z = x_front/a
 """
@@ -19,15 +20,18 @@ DATASETS = {
     'koshizuka_oka1996': ('koshizuka_oka1996_experiment_surge_front.txt',
                           'Koshizuka & Oka 1996 (experiment)'),
     'mao1986': ('mao1986_pipeline_max_scour_depth.txt', 'Mao 1986 (experiment)'),
+    'lobovsky_p3': ('lobovsky2014_H300_P3_z30mm.txt', 'Lobovsky et al. 2014, P3 (z = 30 mm)'),
+    'lobovsky_p4': ('lobovsky2014_H300_P4_z80mm.txt', 'Lobovsky et al. 2014, P4 (z = 80 mm)'),
 }
 # what each data set measures
 KINDS = {'martin_moyce_a2.25in': 'surge_front', 'martin_moyce_a1.125in': 'surge_front',
-         'koshizuka_oka1996': 'surge_front', 'mao1986': 'pipeline_scour'}
+         'koshizuka_oka1996': 'surge_front', 'mao1986': 'pipeline_scour',
+         'lobovsky_p3': 'wall_pressure', 'lobovsky_p4': 'wall_pressure'}
 
 
 def names(kind=None):
     """Short names accepted by :func:`load` (of one ``kind`` of :data:`KINDS`: surge_front,
-    pipeline_scour)."""
+    pipeline_scour, wall_pressure)."""
     return [n for n in DATASETS if kind is None or KINDS[n] == kind]
 
 

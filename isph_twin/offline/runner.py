@@ -169,6 +169,14 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
     if n_fluid == 0 and not getattr(case, 'allows_dry', False):
         raise ConfigError(f'case {cfg["case"]!r} with solver.dx = {cfg["solver.dx"]} m has no '
                           'fluid particles (dx too large for the geometry?)')
+    probes = None
+    if cfg['probes.points']:
+        from isph_twin.core.probes import parse_points
+        try:
+            points = parse_points(cfg['probes.points'])
+        except ValueError as e:
+            raise ConfigError(f'probes.points: {e}') from None
+        probes = _Probes(points, out_dir)
     setup_s = time.perf_counter() - t_build
 
     bar = _progress_bar(duration, cfg['case'], progress)
@@ -275,6 +283,8 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
             if ck is not None:
                 ck.maybe_save()
             sinks.call('step', case, info, time.perf_counter() - t0)
+            if probes is not None:
+                probes.sample(model)
             if st.t >= next_out - 1e-12 * max(1.0, duration):
                 record()
                 while next_out <= st.t + 1e-12 * max(1.0, duration):
@@ -310,6 +320,8 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
             pass
     if live is not None:
         live.close()
+    if probes is not None:
+        probes.close()
     if ck is not None and cfg['checkpoint.on_exit'] and status in ('ok', 'interrupted'):
         from isph_twin.twin.checkpoint import CheckpointError
         try:
@@ -369,6 +381,8 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
             summary['forcing'] = forcing.describe()
     if case.name == 'pipeline_scour':
         summary['validation'] = pipeline_comparison(series)
+    if probes is not None:
+        summary['probes'] = probes.summary()
     if sup is not None:
         summary['supervisor'] = sup.diagnostics()
     if cfg['checkpoint.dir'] or cfg['checkpoint.resume']:
@@ -539,6 +553,48 @@ def plot_scour_series(path, series, case):
     axes[-1].set_xlabel('t [s]')
     fig.tight_layout()
     fig.savefig(path)
+
+
+class _Probes:
+    """``probes.csv``: the pressure at the points of ``probes.points`` after every step
+    (:func:`isph_twin.core.probes.probe_pressure`; a step the supervisor rolls back stays in
+    the file, and the time column then goes back), and each probe's maximum with its time."""
+
+    def __init__(self, points, out_dir):
+        self.points = points
+        self.max = np.full(len(points), -np.inf)
+        self.t_max = np.zeros(len(points))
+        self.rows = 0
+        self._f = self._w = None
+        if out_dir is not None:
+            self._f = open(os.path.join(out_dir, 'probes.csv'), 'w', newline='',
+                           encoding='utf-8')
+            self._w = csv.writer(self._f)
+            self._w.writerow(['t'] + [f'p{k}' for k in range(len(points))])
+
+    def sample(self, model):
+        from isph_twin.core.probes import probe_pressure
+        p = probe_pressure(model, self.points)
+        t = float(model.state.t)
+        up = p > self.max
+        self.max[up] = p[up]
+        self.t_max[up] = t
+        self.rows += 1
+        if self._w is not None:
+            self._w.writerow([repr(t)] + [repr(float(v)) for v in p])
+            if self.rows % 200 == 0:
+                self._f.flush()
+
+    def summary(self):
+        return {'file': 'probes.csv', 'columns': 't [s], p0.. [Pa] (gauge)',
+                'points': self.points.tolist(), 'samples': self.rows,
+                'max_Pa': [float(v) if np.isfinite(v) else None for v in self.max],
+                't_at_max_s': self.t_max.tolist()}
+
+    def close(self):
+        if self._f is not None:
+            self._f.close()
+            self._f = None
 
 
 class _LiveCsv:

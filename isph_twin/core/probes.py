@@ -1,0 +1,102 @@
+"""Pressure probes and wall loads (issue 16, mechanism I: the horizontal load on a structure).
+
+A probe is a point on or near a wall face. Its pressure is the kernel (Shepard) interpolation of
+the water particles' pressure around it, each value carried to the probe with the hydrostatic
+gradient of the body force,
+
+    p(x) = sum_j W(|x - r_j|, h) [p_j + rho0 g . (x - r_j)] / sum_j W(|x - r_j|, h),
+
+over the water (and suspended sand) within the kernel support. On a wall face the support is
+half empty (the wall side); the gradient term makes the interpolation exact for still water
+wherever the face is, and first-order otherwise. A probe whose water weighs less than
+``DRY_FRACTION`` of a full neighbourhood (sum_j W dx^2 < DRY_FRACTION; a full one is 1) is dry:
+its pressure is 0 (gauge). Negative values are set to 0 where the model clamps its pressures.
+
+A wall load is the pressure integrated over a straight face: probes every ``dz`` along it (the
+midpoint rule), force per metre of wall F = sum_k p_k dz along the face's normal and moment
+M = sum_k p_k dz (s_k) about the face's lower end (s_k the distance of probe k from it). For still
+water of depth h against a vertical wall, F = rho0 g h^2 / 2 and M = rho0 g h^3 / 6.
+
+Plain numpy on the model's state; no ROS, MCAP or Rerun.
+"""
+
+import math
+
+import numpy as np
+
+from . import sph
+from .kernel import w_c2_np
+
+DRY_FRACTION = 0.1
+
+
+def parse_points(text):
+    """Probe points from the text of ``probes.points``: ``'x,z; x,z; ...'`` [m]. Returns an
+    (P, 2) array (P = 0 for an empty text); ValueError naming the entry that is not a pair of
+    finite numbers."""
+    pts = []
+    for k, item in enumerate(t for t in text.replace('\n', ';').split(';') if t.strip()):
+        parts = [s for s in item.replace(',', ' ').split() if s]
+        try:
+            xz = [float(s) for s in parts]
+        except ValueError:
+            xz = []
+        if len(xz) != 2 or not all(math.isfinite(v) for v in xz):
+            raise ValueError(f'probe {k} ({item.strip()!r}) is not a pair "x,z" of finite numbers '
+                             '[m]')
+        pts.append(xz)
+    return np.array(pts, float).reshape(-1, 2)
+
+
+def probe_pressure(model, points):
+    """Pressure [Pa] at each of ``points`` (P, 2) from the model's water (see the module
+    docstring). Periodic along x where the model is."""
+    st = model.state
+    points = np.asarray(points, float).reshape(-1, 2)
+    out = np.zeros(points.shape[0])
+    mob = np.nonzero((st.kind == sph.FLUID) | (st.kind == sph.SUSPENDED))[0]
+    if mob.size == 0 or points.shape[0] == 0:
+        return out
+    pos, p = st.pos[mob], st.p[mob]
+    g = np.array([model.gx, model.gz])
+    reach = 2.0 * model.h
+    for k, x in enumerate(points):
+        d = x - pos
+        if model.px > 0.0:
+            d[:, 0] -= model.px * np.round(d[:, 0] / model.px)
+        r = np.hypot(d[:, 0], d[:, 1])
+        near = r < reach
+        if not near.any():
+            continue
+        w = w_c2_np(r[near], model.h)
+        sw = w.sum()
+        if sw * model.dx * model.dx < DRY_FRACTION:
+            continue
+        out[k] = float(np.sum(w * (p[near] + model.rho0 * (d[near] @ g))) / sw)
+    if model.clamp:
+        np.maximum(out, 0.0, out=out)
+    return out
+
+
+def face_probes(start, end, spacing):
+    """Probe points every ``spacing`` along the straight face from ``start`` to ``end`` (x, z),
+    at the midpoints of equal segments; returns (points (P, 2), segment length, distance of
+    each point from ``start``)."""
+    start, end = np.asarray(start, float), np.asarray(end, float)
+    length = float(np.hypot(*(end - start)))
+    n = max(1, int(math.ceil(length / spacing - 1e-9)))
+    s = (np.arange(n) + 0.5) * (length / n)
+    return start + s[:, None] * (end - start) / length, length / n, s
+
+
+def wall_load(model, start, end, normal, spacing=None):
+    """Force per metre of wall [N/m] on the face from ``start`` to ``end`` (its outward
+    ``normal`` points into the water), as a vector (Fx, Fz) pushing the wall (along -normal),
+    and the moment [N m/m] of the pressure about ``start`` (positive turning the face away from
+    the water). ``spacing`` defaults to dx / 2."""
+    pts, ds, s = face_probes(start, end, spacing or 0.5 * model.dx)
+    p = probe_pressure(model, pts)
+    n = np.asarray(normal, float) / np.hypot(*normal)
+    force = -float(np.sum(p) * ds) * n
+    moment = float(np.sum(p * s) * ds)
+    return force, moment

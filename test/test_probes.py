@@ -1,0 +1,129 @@
+"""Pressure probes and wall loads (isph_twin/core/probes.py; issue 16, mechanism I).
+
+- Still water against a wall: the force per metre on the tank's side walls is rho g h^2 / 2 and
+  the moment about the wall's foot rho g h^3 / 6, within 1 % (h from the water's volume).
+- Dam break in Lobovsky et al.'s (2014) geometry (H = 0.3 m, column 0.6 m, tank 1.61 m; the
+  data shipped in isph_twin/data/), H/dx = 30, probes on the far wall at z = 30 and 80 mm,
+  sampled every step by ``isph-twin run``'s probes.csv: the arrival of the first impact
+  (p first above 0.1 rho g H) within 0.2 in T = t sqrt(g/H). The issue's other two bands, the
+  quasi-static level (mean over 3.3 <= T <= 5.5) within 15 % and the time of the second peak
+  (the largest p in 5.5 <= T <= 6.5) within 0.3, are not met yet: they are a strict xfail with
+  the measured figures (it fails the suite the day they pass, so that it is promoted). The
+  impact peak itself is reported, not tested (it is noisy in the experiment, whose paper gives
+  statistics over 100 repetitions).
+"""
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from isph_twin import params
+from isph_twin.cases import build
+from isph_twin.cases import validation_data
+from isph_twin.core import probes
+from isph_twin.core import sph
+from isph_twin.offline import runner
+from isph_twin.params import ConfigError
+
+
+def test_parse_points():
+    assert probes.parse_points('').shape == (0, 2)
+    pts = probes.parse_points('1.61, 0.03; 1.61 0.08;\n0,0')
+    assert pts.tolist() == [[1.61, 0.03], [1.61, 0.08], [0.0, 0.0]]
+    for bad in ('1.0', '1,2,3', 'a,b', '1,nan'):
+        with pytest.raises(ValueError, match='probe 0'):
+            probes.parse_points(bad)
+
+
+@pytest.fixture(scope='module')
+def tank():
+    cfg = params.defaults()
+    cfg.update({'case': 'hydrostatic', 'solver.dx': 0.01})
+    case = build('hydrostatic', params.validate(cfg))
+    while case.model.state.t < 1.0:
+        case.model.step()
+    return case
+
+
+def test_still_water_force_and_moment_on_the_walls(tank):
+    m = tank.model
+    st = m.state
+    w = 0.4
+    h = np.count_nonzero(st.kind == sph.FLUID) * m.dx ** 2 / w
+    rho_g = m.rho0 * abs(m.gz)
+    top = h + 5 * m.dx
+    f_right, m_right = probes.wall_load(m, (w, 0.0), (w, top), (-1.0, 0.0))
+    f_left, m_left = probes.wall_load(m, (0.0, 0.0), (0.0, top), (1.0, 0.0))
+    assert f_right[0] == pytest.approx(rho_g * h * h / 2, rel=0.01)
+    assert f_left[0] == pytest.approx(-rho_g * h * h / 2, rel=0.01)
+    assert abs(f_right[1]) < 1e-9 and abs(f_left[1]) < 1e-9
+    for mom in (m_right, m_left):
+        assert mom == pytest.approx(rho_g * h ** 3 / 6, rel=0.01)
+    # the pressure along the wall is hydrostatic, and 0 above the water (dry probes)
+    z = np.array([0.05, 0.2, 0.35])
+    p = probes.probe_pressure(m, np.column_stack([np.full(3, w), z]))
+    assert p == pytest.approx(rho_g * (h - z), rel=0.01)
+    assert probes.probe_pressure(m, [[w, h + 3 * m.dx], [5.0, 5.0]]).tolist() == [0.0, 0.0]
+
+
+LOBOVSKY = {'dam_break.width': 0.6, 'dam_break.height_ratio': 0.5,
+            'dam_break.tank_length': 1.61 / 0.6, 'solver.dx': 0.01,
+            'probes.points': '1.61,0.03; 1.61,0.08', 'output_interval': 0.1}
+
+
+def _features(T, p):
+    """(arrival, quasi-static level, time of the second peak) of p/(rho g H) against T."""
+    arrival = float(T[np.argmax(p >= 0.1)]) if (p >= 0.1).any() else math.inf
+    quasi = float(p[(T >= 3.3) & (T <= 5.5)].mean())
+    late = (T >= 5.5) & (T <= 6.5)
+    return arrival, quasi, float(T[late][np.argmax(p[late])])
+
+
+@pytest.fixture(scope='module')
+def lobovsky(tmp_path_factory):
+    out = tmp_path_factory.mktemp('lobovsky')
+    cfg = params.defaults()
+    cfg.update({'case': 'dam_break', **LOBOVSKY})
+    cfg = params.validate(cfg)
+    H = 0.3
+    s = runner.run_case(cfg, out_dir=str(out), duration=6.6 / math.sqrt(9.81 / H),
+                        progress=False)
+    with open(out / 'probes.csv', newline='') as f:
+        rows = list(csv.reader(f))
+    data = np.array(rows[1:], float)
+    T = data[:, 0] * math.sqrt(9.81 / H)
+    return s, T, data[:, 1:] / (1000.0 * 9.81 * H)
+
+
+@pytest.mark.parametrize('k, name', [(0, 'lobovsky_p3'), (1, 'lobovsky_p4')])
+def test_dam_break_first_impact_arrives_on_time(lobovsky, k, name):
+    s, T, p = lobovsky
+    assert s['status'] == 'ok', s['message']
+    assert s['probes']['samples'] == s['steps'] == T.size
+    Te, pe = validation_data.load(name)
+    a_m, _, _ = _features(T, p[:, k])
+    a_e, _, _ = _features(Te, pe)
+    assert abs(a_m - a_e) <= 0.2, (a_m, a_e)
+
+
+@pytest.mark.xfail(strict=True, reason='open (issue 16 / issue 12 item 3): after the impact the '
+                   'model piles less water at the wall than the experiment; quasi-static level '
+                   'at H/dx = 30 (60): P3 0.81 (0.79), P4 0.31 (0.34) against 0.59 and 0.52; '
+                   'second peak at T = 6.22 (6.48) and 6.33 (6.48) against 5.95 and 5.99')
+@pytest.mark.parametrize('k, name', [(0, 'lobovsky_p3'), (1, 'lobovsky_p4')])
+def test_dam_break_quasi_static_level_and_second_peak(lobovsky, k, name):
+    s, T, p = lobovsky
+    Te, pe = validation_data.load(name)
+    _, q_m, s_m = _features(T, p[:, k])
+    _, q_e, s_e = _features(Te, pe)
+    assert q_m == pytest.approx(q_e, rel=0.15), (q_m, q_e)
+    assert abs(s_m - s_e) <= 0.3, (s_m, s_e)
+
+
+def test_bad_probe_points_are_a_config_error(tmp_path):
+    cfg = params.defaults()
+    cfg.update({'case': 'hydrostatic', 'probes.points': '0.4,0.1; 0.4'})
+    with pytest.raises(ConfigError, match='probe 1'):
+        runner.run_case(params.validate(cfg), duration=0.01, progress=False)
