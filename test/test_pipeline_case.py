@@ -94,6 +94,22 @@ def test_profiles_at_the_comparison_times_and_the_validation_block(tmp_path, mon
     assert s['scour']['bottom_reached'] is False
 
 
+def test_s_is_the_scour_below_the_pipe_not_at_the_ends_of_the_bed(case):
+    """S/D is the deepest point within -2 D .. 4 D of the pipe: a hole dug at the upstream
+    end of the bed (where it meets the fixed bed) is max_depth, not S."""
+    st, bed = case.state, case.bed
+    saved = st.kind.copy()
+    x = st.pos[:, 0]
+    top = (st.kind == sph.SAND) & (st.pos[:, 1] > -bed.dx)
+    st.kind[top & (x < bed.x0 + 3 * bed.dx)] = sph.FLUID           # 1 grain at the end
+    st.kind[top & (np.abs(x - 0.065) < 0.5 * bed.dx)] = sph.FLUID  # 1 grain at 1.3 D
+    obs = case.observe()
+    assert obs['max_depth'] == pytest.approx(bed.dx)
+    assert obs['S_over_D'] == pytest.approx(bed.dx / case.D)
+    assert obs['x_at_S'] == pytest.approx(0.065)
+    st.kind[:] = saved
+
+
 def test_comparison_with_mao():
     tm, sm = validation_data.load('mao1986')
     order = np.argsort(tm)                  # two digitized points are out of time order

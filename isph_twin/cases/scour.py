@@ -466,6 +466,10 @@ class PipelineScour(ScourCase):
     forcing_kind = 'inflow'
     # the times of Mao's measured bed profiles: profile_<t>s.csv is written at each
     profile_times = (11.0, 18.0, 25.0)
+    # S, the scour depth below the pipe, is the deepest point within this window around it, in
+    # diameters (Mao's holes reach about 3 D downstream; the ends of the sand bed, where it
+    # meets the fixed bed, scour on their own and are not S)
+    s_window = (-2.0, 4.0)
 
     def __init__(self, cfg):
         dx = cfg['solver.dx']
@@ -563,9 +567,19 @@ class PipelineScour(ScourCase):
     def _after_step(self, dt):
         self.inlet.advance(self.model, dt)
 
+    def scour_below_pipe(self):
+        """(S, x of the deepest point) [m]: the deepest scour within :attr:`s_window`."""
+        x, zb, zb0 = self.bed.profile()
+        m = (x >= self.s_window[0] * self.D) & (x <= self.s_window[1] * self.D)
+        depth = (zb0 - zb)[m]
+        k = int(np.argmax(depth))
+        return float(depth[k]), float(x[m][k])
+
     def observe(self, model=None):
         out = super().observe(model)
-        out['S_over_D'] = out['max_depth'] / self.D
+        s, xs = self.scour_below_pipe()
+        out['S_over_D'] = s / self.D
+        out['x_at_S'] = xs
         out['mean_velocity'] = boundaries.CurrentDrive.mean_velocity(self.model)
         out['body_force'] = self.inlet.force
         return out
