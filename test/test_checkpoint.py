@@ -38,6 +38,7 @@ def _same(a, b):
     if (sa.t, sa.step, a.steps, a.idle_steps) != (sb.t, sb.step, b.steps, b.idle_steps):
         diff.append('t/step')
     if not np.array_equal(a.case.bed.pick, b.case.bed.pick) or a.scour() != b.scour() or \
+            not np.array_equal(a.case.bed.exit_gradient, b.case.bed.exit_gradient) or \
             a.case.bed.counts != b.case.bed.counts or _scalars(a.case.bed) != _scalars(b.case.bed):
         diff.append('bed')
     if _scalars(a.case) != _scalars(b.case) or _scalars(a.case.inlet) != _scalars(b.case.inlet):
@@ -167,9 +168,16 @@ def test_bad_files_are_refused_and_leave_the_twin_unchanged(runs, tmp_path):
     checkpoint.write_atomic(str(tmp_path / 'short.npz'), meta, short)
     nan = dict(arrays, **{'state.p': np.full_like(arrays['state.p'], np.nan)})
     checkpoint.write_atomic(str(tmp_path / 'nan.npz'), meta, nan)
+    # one flipped bit in an array's npy header (its byte order): np.load alone reads that
+    # array without reaching the end of the member, where zipfile would check the CRC
+    raw = bytearray(open(good, 'rb').read())
+    at = raw.index(b"'descr': '<f8'", raw.index(b'state.normal.npy')) + len("'descr': '")
+    raw[at] ^= ord('<') ^ ord('>')
+    (tmp_path / 'header.npz').write_bytes(bytes(raw))
     cases = {'text.npz': 'not a readable checkpoint', 'nometa.npz': 'not an isph_twin',
              'v2.npz': 'version 2', 'short.npz': 'state.vel has shape',
-             'nan.npz': 'not finite', 'missing.npz': 'cannot read'}
+             'nan.npz': 'not finite', 'missing.npz': 'cannot read',
+             'header.npz': 'state.normal.npy fails its CRC'}
     for name, why in cases.items():
         with pytest.raises(CheckpointError, match=why) as e:
             checkpoint.restore_into(sea, tmp_path / name)
@@ -183,6 +191,8 @@ def test_bad_files_are_refused_and_leave_the_twin_unchanged(runs, tmp_path):
         assert np.array_equal(after['case']['model']['state'][f],
                               before['case']['model']['state'][f])
     assert np.array_equal(after['case']['bed']['pick'], before['case']['bed']['pick'])
+    assert np.array_equal(after['case']['bed']['exit_gradient'],
+                          before['case']['bed']['exit_gradient'])
     with pytest.raises(CheckpointError, match='model keys cannot be overridden'):
         checkpoint.load(good, overrides={'solver.dx': 0.1})
     tw = checkpoint.load(good, overrides={'node.pacing': 'free'})

@@ -33,6 +33,7 @@ import math
 import os
 import re
 import time
+import zipfile
 
 import numpy as np
 
@@ -202,8 +203,17 @@ def _read(path):
     except OSError as e:
         raise CheckpointError(f'{p}: cannot read: {e.strerror}') from None
     try:
+        # every member's CRC first: np.load reads only as many bytes as an array's header
+        # asks for, so it does not reach the end of a member, where zipfile checks the CRC (a
+        # flipped bit in a header's byte order or Fortran flag loaded silently otherwise)
+        with zipfile.ZipFile(io.BytesIO(raw)) as zf:
+            bad = zf.testzip()
+        if bad is not None:
+            raise CheckpointError(f'{p}: member {bad} fails its CRC (corrupt)')
         with np.load(io.BytesIO(raw), allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
+    except CheckpointError:
+        raise
     except Exception as e:          # zipfile, zlib, numpy header errors: all mean "corrupt"
         raise CheckpointError(f'{p}: not a readable checkpoint ({type(e).__name__}: {e})') \
             from None
