@@ -142,12 +142,12 @@ def cmd_run(args):
     print(f'{PROG}: case {case}, config {path or "(defaults)"}, duration {cfg["duration"]:g} s, '
           f'output {out_dir}', file=sys.stderr)
 
-    from isph_twin.offline.run_outputs import StopOnSignal
+    from isph_twin.io.shutdown import GracefulExit
     from isph_twin.params import ConfigError
     from isph_twin.offline.runner import run_case
     try:
-        with StopOnSignal(echo=lambda msg: print(f'{PROG}: {msg}', file=sys.stderr,
-                                                 flush=True)) as stop:
+        with GracefulExit(echo=lambda msg: print(f'{PROG}: {msg}', file=sys.stderr,
+                                                 flush=True), interrupt=True) as stop:
             summary = run_case(cfg, out_dir=out_dir, progress=not args.no_progress,
                                forcing=forcing, sinks=sinks, stop=stop)
     except ConfigError as e:

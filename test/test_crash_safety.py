@@ -1,7 +1,7 @@
 """Crash safety of the recordings: a recorder killed with SIGKILL in the middle of a run leaves
 an MCAP bag that reads back (isph_twin.io.bagio and mcap's own sequential reader) up to its last
 complete chunk, and isph_twin.io.recover turns it into a complete bag; a recorder stopped by
-SIGTERM or SIGINT (isph_twin.ros.shutdown.GracefulExit) closes the MCAP bag (summary, footer,
+SIGTERM or SIGINT (isph_twin.io.shutdown.GracefulExit) closes the MCAP bag (summary, footer,
 final metadata.yaml) and the Rerun recording (footer) properly.
 
 The recorders run in child processes of this venv (rclpy, mcap and rerun, no numba), killed by
@@ -21,6 +21,7 @@ import yaml
 from isph_twin.io import bagio
 from isph_twin.io import record
 from isph_twin.io import recover
+from isph_twin.io.shutdown import GracefulExit
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIG = {'case': 'seawall_overflow', 'solver.dx': 0.3, 'seawall.crest_height': 6.0}
@@ -30,7 +31,7 @@ import os, sys, time
 from geometry_msgs.msg import PointStamped
 from isph_twin.io import record
 from isph_twin.io import rerun_view
-from isph_twin.ros.shutdown import GracefulExit
+from isph_twin.io.shutdown import GracefulExit
 
 out, mode = sys.argv[1], sys.argv[2]
 config = {'case': 'seawall_overflow', 'solver.dx': 0.3, 'seawall.crest_height': 6.0}
@@ -199,3 +200,25 @@ def test_sigterm_and_sigint_close_mcap_and_rerun_files(tmp_path, sig):
         reader = RrdReader(str(tmp_path / 'run.rrd'))
         reader.store()                      # needs the footer (manifest)
     assert not [x for x in w if 'footer' in str(x.message)]
+
+
+def test_graceful_exit_as_the_runs_stop():
+    """The one signal helper: the first signal is told and returned by stop(), the second
+    raises (KeyboardInterrupt for ``isph-twin run``, SystemExit by default); closers run once
+    and the old handlers come back."""
+    old = signal.getsignal(signal.SIGTERM)
+    told, closed = [], []
+    with pytest.raises(KeyboardInterrupt):
+        with GracefulExit(echo=told.append, interrupt=True) as stop:
+            stop.add(lambda: closed.append(1))
+            assert stop() is None
+            os.kill(os.getpid(), signal.SIGTERM)
+            assert stop() == 'SIGTERM' and stop.requested and stop.exit_code == 128 + 15
+            assert len(told) == 1 and 'SIGTERM: stopping after the current step' in told[0]
+            os.kill(os.getpid(), signal.SIGTERM)
+    assert closed == [1] and signal.getsignal(signal.SIGTERM) is old
+    with pytest.raises(SystemExit) as e:
+        with GracefulExit():
+            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), signal.SIGINT)
+    assert e.value.code == 128 + 2

@@ -57,14 +57,16 @@ def test_geometry(case):
 
 def test_current_is_held_and_walls_hold():
     case = build('pipeline_scour', _cfg())
-    crossed = 0
+    crossed = surface = 0
     while case.t < 1.5:
         r = case.step()
         crossed += r.crossed
+        surface = max(surface, r.n_surface)
     obs = case.observe()
     assert obs['mean_velocity'] == pytest.approx(0.35, rel=0.02)
     assert obs['max_speed'] > 0.35                     # the flow speeds up over the pipe
     assert crossed == 0
+    assert surface == 0                                # a closed channel has no free surface
     assert case.bed.n_total() == case.bed.n_initial
     occ, _ = case.bed._grid()
     assert not (occ & case.bed.blocked).any()

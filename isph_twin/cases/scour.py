@@ -513,6 +513,10 @@ class PipelineScour(ScourCase):
         bounds = (x0 - 1.0, x0 + L + 1.0, -Ds - t_wall - 0.1, Hw + t_wall + 0.1)
         mcfg = model_config(cfg)
         model = ISPH(st, mcfg, period_x=L, x0=x0, bounds=bounds)
+        # the channel is closed (bed, pipe, lid): no particle in it is a free surface, not even
+        # where the wake or the gap thins the particles out (a P = 0 point there pulled water
+        # against the lid and through it)
+        model.no_surface.append((x0 - 1.0, x0 + L + 1.0, -Ds - t_wall, Hw + t_wall))
         nrow = int(round(Ds / dx)) + int(round(0.5 * Hw / dx))
         bed = SandBed(model, mcfg, x_s0, -Ds, int(round((x_s1 - x_s0) / dx)), nrow)
         bed.block_sites(lambda p: np.hypot(p[:, 0], p[:, 1] - zc) < R + 0.45 * dx)

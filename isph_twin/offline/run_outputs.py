@@ -1,7 +1,7 @@
 """What ``isph-twin run`` adds around :func:`isph_twin.offline.runner.run_case`: the driving input
-read from a bag and a graceful stop on Ctrl-C / SIGTERM. The runner itself stays free of ROS, MCAP
-and Rerun; a bag's forcing plugs into it as a forcing, the recorders of
-:mod:`isph_twin.io.sinks` as sinks.
+read from a bag. The runner itself stays free of ROS, MCAP and Rerun; a bag's forcing plugs into
+it as a forcing, the recorders of :mod:`isph_twin.io.sinks` as sinks, and the stop on Ctrl-C /
+SIGTERM is :class:`isph_twin.io.shutdown.GracefulExit`.
 
 Forcing from a bag (no DDS): :func:`forcing_from_bag` reads ``/water_level`` and ``/inflow``
 with :func:`isph_twin.io.bagio.read_forcing` and keeps the topic that drives the case
@@ -17,9 +17,6 @@ The recorders and viewers themselves (MCAP, Rerun) are :mod:`isph_twin.io.sinks`
 
 import math
 import os
-import signal
-import sys
-import threading
 
 import numpy as np
 
@@ -99,39 +96,3 @@ def forcing_from_bag(path, kind, start=0.0, warn=None):
     info['frame_ids'] = sorted(f.frame_ids)
     return ForcingSeries.from_record(kind, t[lo:] - start, v[lo:], source=info['bag'],
                                      info=info), end
-
-
-# ------------------------------------------------------------------------------------ signals
-class StopOnSignal:
-    """Context manager: the first SIGINT or SIGTERM asks the run to stop after the current step
-    (``stop()`` then returns the signal's name, for ``run_case(stop=...)``); a second one
-    raises KeyboardInterrupt at once. Handlers are installed only in the main thread and
-    restored on exit."""
-
-    def __init__(self, signals=(signal.SIGINT, signal.SIGTERM), echo=None):
-        self.signals = tuple(signals)
-        self.reason = None
-        self._old = {}
-        self._echo = echo or (lambda msg: print(msg, file=sys.stderr, flush=True))
-
-    def __call__(self):
-        return self.reason
-
-    def _handler(self, signum, frame):
-        if self.reason is not None:
-            raise KeyboardInterrupt
-        self.reason = signal.Signals(signum).name
-        self._echo(f'{self.reason}: stopping after the current step and closing the outputs '
-                   f'(send it again to abort)')
-
-    def __enter__(self):
-        if threading.current_thread() is threading.main_thread():
-            for s in self.signals:
-                self._old[s] = signal.signal(s, self._handler)
-        return self
-
-    def __exit__(self, *exc):
-        for s, h in self._old.items():
-            signal.signal(s, h)
-        self._old = {}
-        return False

@@ -55,7 +55,7 @@ output as published, diagnostics included (log time: publish time; :class:`NodeR
 ``rerun.file`` / ``rerun.connect``: frames from the worker through
 :class:`isph_twin.io.sinks.RerunSink` (never blocks; drops frames when behind). An
 output that fails is counted (diagnostics ``mcap.errors``, ``rerun.errors``) and closed after 5
-failures; it never stops the node. SIGINT/SIGTERM (:class:`isph_twin.ros.shutdown.GracefulExit` in
+failures; it never stops the node. SIGINT/SIGTERM (:class:`isph_twin.io.shutdown.GracefulExit` in
 the main thread) end the spin loop; the worker finishes its step and writes its checkpoint,
 then the MCAP (summary, footer, metadata.yaml) and the .rrd are closed.
 
@@ -149,7 +149,7 @@ class TwinNode(Node):
         self._gate = InputGate()
         log = self.get_logger()
         from isph_twin.twin.checkpoint import CheckpointError
-        from isph_twin.ros.shutdown import GracefulExit
+        from isph_twin.io.shutdown import GracefulExit
         # outputs to close at shutdown, after the worker stopped (reverse order)
         self.closers = GracefulExit(signals=())
         self.resumed = None
@@ -471,7 +471,7 @@ def run(argv, prog='twin_node'):
         return 2
     from rclpy.signals import SignalHandlerOptions
 
-    from isph_twin.ros.shutdown import GracefulExit
+    from isph_twin.io.shutdown import GracefulExit
     # SIGINT/SIGTERM: GracefulExit (main thread) ends the spin loop; then the worker stops,
     # writes its checkpoint, and the MCAP and Rerun outputs are closed (node.stop)
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)

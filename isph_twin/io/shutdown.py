@@ -1,5 +1,6 @@
-"""Close files cleanly on SIGINT and SIGTERM (offline runs, tools; the ROS node has rclpy's own
-signal handling, which raises ExternalShutdownException out of spin()).
+"""Close files cleanly on SIGINT and SIGTERM: the one signal helper of ``isph-twin run``, the
+tools and the ROS node (whose rclpy signal handling is switched off, so that this one ends the
+spin loop).
 
     with GracefulExit() as g:
         rec = g.add(record.Recorder(out, 'run'))          # anything with close(), or a callable
@@ -8,11 +9,14 @@ signal handling, which raises ExternalShutdownException out of spin()).
             step()
     sys.exit(g.exit_code)                                 # 128 + signal number, 0 without one
 
-The first signal only sets :attr:`requested` (the loop finishes its step and leaves); a second
-one raises SystemExit at once. Either way, leaving the ``with`` block closes what was added, in
-reverse order, each once, even when a closer fails (the failure is logged); the previous signal
-handlers are put back. Handlers can be installed from the main thread only (Python's rule); in
-another thread the block still closes on exit but does not catch signals.
+The first signal only sets :attr:`requested` (the loop finishes its step and leaves) and tells
+``echo`` (if given); a second one raises SystemExit(128 + signal) at once, or KeyboardInterrupt
+with ``interrupt=True``. Called, the object returns the first signal's name or None, so it can
+be the ``stop`` of :func:`isph_twin.offline.runner.run_case`. Either way, leaving the ``with``
+block closes what was added, in reverse order, each once, even when a closer fails (the failure
+is logged); the previous signal handlers are put back. Handlers can be installed from the main
+thread only (Python's rule); in another thread the block still closes on exit but does not
+catch signals.
 """
 
 import logging
@@ -25,12 +29,17 @@ log = logging.getLogger(__name__)
 class GracefulExit:
     """See the module docstring. ``signals``: which to catch (default SIGINT, SIGTERM)."""
 
-    def __init__(self, signals=(signal.SIGINT, signal.SIGTERM)):
+    def __init__(self, signals=(signal.SIGINT, signal.SIGTERM), echo=None, interrupt=False):
         self.signals = tuple(signals)
         self.requested = False
         self.signum = None
+        self._echo = echo
+        self._interrupt = bool(interrupt)
         self._closers = []
         self._old = {}
+
+    def __call__(self):
+        return None if self.signum is None else signal.Signals(self.signum).name
 
     def add(self, obj):
         """Close ``obj`` (its ``close()``, or call it) when the block ends; returns ``obj``."""
@@ -41,9 +50,14 @@ class GracefulExit:
 
     def _handler(self, signum, frame):
         if self.requested:
+            if self._interrupt:
+                raise KeyboardInterrupt
             raise SystemExit(128 + signum)
         self.requested = True
         self.signum = signum
+        if self._echo is not None:
+            self._echo(f'{signal.Signals(signum).name}: stopping after the current step and '
+                       f'closing the outputs (send it again to abort)')
 
     @property
     def exit_code(self):
