@@ -54,7 +54,7 @@ def main():
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
-    fig = plt.figure(figsize=(12.0, 4.5))
+    fig = plt.figure(figsize=(12.0, 5.5))
     ax = fig.add_subplot(1, 2, 1)
     tm, sm = validation_data.load('mao1986')
     ax.fill_between(np.sort(tm), 0.8 * sm[np.argsort(tm)], 1.2 * sm[np.argsort(tm)],
@@ -86,7 +86,7 @@ def main():
     bx.set_ylabel('bed z/D')
     bx.set_title('bed profiles (Mao measured them at 11, 18, 25 s)')
     bx.grid(True, alpha=0.3)
-    bx.legend(fontsize='x-small', loc='lower right')
+    bx.legend(fontsize='xx-small', loc='upper center', bbox_to_anchor=(0.5, -0.22), ncol=2)
     fig.tight_layout()
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     fig.savefig(args.out, dpi=90)
