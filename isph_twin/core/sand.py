@@ -140,6 +140,29 @@ def water_around(idx, pos, vel, kind, start, nbr, h, px, pz, wsum, top, wvz):
 
 
 @nb.njit(cache=True)
+def nearest_mobile(pos, kind, x, z, skip, suspended_too):
+    """(index, squared distance) of the water particle (and, with ``suspended_too``, the
+    suspended grain) nearest to (x, z), particle ``skip`` left out; (-1, inf) if there is none.
+    Ties go to the lowest index, as with numpy's argmin. One pass, no temporaries: the bed
+    update calls it for every grain it moves."""
+    best = -1
+    bd = np.inf
+    for j in range(pos.shape[0]):
+        if j == skip:
+            continue
+        k = kind[j]
+        if k != sph.FLUID and not (suspended_too and k == sph.SUSPENDED):
+            continue
+        dx = pos[j, 0] - x
+        dz = pos[j, 1] - z
+        d = dx * dx + dz * dz
+        if d < bd:
+            bd = d
+            best = j
+    return best, bd
+
+
+@nb.njit(cache=True)
 def _smoothed_gradient(occ, ix, iz, kx, kz, v):
     """grad S at the lattice sites (ix[k], iz[k]): v sum_o K(o) S(site + o) over the kernel's
     offsets o (kx, kz: the gradient kernel on a (2m+1)^2 stencil, centre m), with S = 1 on an
@@ -555,10 +578,8 @@ class SandBed:
         the hole it leaves."""
         st = self.model.state
         target = st.pos[i] + self.dx * n
-        d2 = np.sum((st.pos - target) ** 2, axis=1)
-        d2[st.kind != sph.FLUID] = np.inf
-        j = int(np.argmin(d2))
-        if d2[j] < (0.75 * self.dx) ** 2:
+        j, d2 = nearest_mobile(st.pos, st.kind, target[0], target[1], -1, False)
+        if j >= 0 and d2 < (0.75 * self.dx) ** 2:
             pi = st.pos[i].copy()
             st.pos[i] = st.pos[j]
             st.pos[j] = pi
@@ -567,11 +588,8 @@ class SandBed:
     def _swap_in(self, i, target):
         """Put particle i on ``target``; a moving particle sitting there takes i's old place."""
         st = self.model.state
-        d2 = np.sum((st.pos - target) ** 2, axis=1)
-        d2[i] = np.inf
-        d2[(st.kind != sph.FLUID) & (st.kind != sph.SUSPENDED)] = np.inf
-        j = int(np.argmin(d2))
-        if d2[j] < (0.6 * self.dx) ** 2:
+        j, d2 = nearest_mobile(st.pos, st.kind, float(target[0]), float(target[1]), int(i), True)
+        if j >= 0 and d2 < (0.6 * self.dx) ** 2:
             st.pos[j] = st.pos[i]
         st.pos[i] = target
 
