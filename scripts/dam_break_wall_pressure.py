@@ -36,15 +36,6 @@ SNAPSHOTS = (3.0, 3.8, 4.6)
 T_END = 6.6
 
 
-def features(T, p):
-    """(arrival, quasi-static mean, its std, second-peak time, peak) of p/(rho g H)."""
-    arrival = float(T[np.argmax(p >= 0.1)]) if (p >= 0.1).any() else math.inf
-    qs = p[(T >= 3.3) & (T <= 5.5)]
-    late = (T >= 5.5) & (T <= 6.5)
-    return arrival, float(qs.mean()), float(qs.std()), float(T[late][np.argmax(p[late])]), \
-        float(p.max())
-
-
 def config(dx, overrides):
     cfg = params.defaults()
     cfg.update({'case': 'dam_break', 'dam_break.width': WIDTH,
@@ -78,9 +69,11 @@ def main():
     print('probe            arrival  quasi-static (std)   2nd peak  impact peak')
     for k, (_, z, name) in enumerate(PROBES):
         Te, pe = validation_data.load(name)
-        for who, f in (('model', features(T, p[:, k])), ('measured', features(Te, pe))):
-            print(f'z = {1000 * z:3.0f} mm {who:9s} {f[0]:6.2f}  {f[1]:6.3f} ({f[2]:.3f})'
-                  f'        {f[3]:6.2f}  {f[4]:6.2f}')
+        for who, f in (('model', validation_data.impact_features(T, p[:, k])),
+                       ('measured', validation_data.impact_features(Te, pe))):
+            print(f'z = {1000 * z:3.0f} mm {who:9s} {f["arrival"]:6.2f}  '
+                  f'{f["quasi_static"]:6.3f} ({f["quasi_static_std"]:.3f})'
+                  f'        {f["second_peak_T"]:6.2f}  {f["peak"]:6.2f}')
 
     import matplotlib
     matplotlib.use('Agg')

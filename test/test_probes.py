@@ -75,10 +75,8 @@ LOBOVSKY = {'dam_break.width': 0.6, 'dam_break.height_ratio': 0.5,
 
 def _features(T, p):
     """(arrival, quasi-static level, time of the second peak) of p/(rho g H) against T."""
-    arrival = float(T[np.argmax(p >= 0.1)]) if (p >= 0.1).any() else math.inf
-    quasi = float(p[(T >= 3.3) & (T <= 5.5)].mean())
-    late = (T >= 5.5) & (T <= 6.5)
-    return arrival, quasi, float(T[late][np.argmax(p[late])])
+    f = validation_data.impact_features(T, p)
+    return f['arrival'], f['quasi_static'], f['second_peak_T']
 
 
 @pytest.fixture(scope='module')

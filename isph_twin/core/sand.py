@@ -556,7 +556,7 @@ class SandBed:
             below = np.full(idx.size, -1, np.int64)
             below[ok] = site[ix[ok], k[ok]]
             ok &= below >= 0
-            if self.model.state.p.size and rg > 0.0:
+            if rg > 0.0:
                 dh = ((st.p[below[ok]] - st.p[idx[ok]]) / rg
                       + st.pos[below[ok], 1] - st.pos[idx[ok], 1])
                 i_up[ok] = dh / (m * self.dx)
@@ -701,14 +701,12 @@ class SandBed:
         ``bottom_reached``: a column that held sand is empty to the bottom of the layer, so
         the maximum depth is only a lower bound (the hole would go deeper in a deeper layer).
         """
-        occ, _ = self._grid()
-        hb = self._heights(occ)
-        x = self.columns()
-        depth = (self.h0 - hb) * self.dx
+        x, zb, zb0 = self.profile()
+        depth = zb0 - zb
         k = int(np.argmax(depth))
         return dict(max_depth=float(depth[k]), x_at_max=float(x[k]),
                     max_ridge=float(max(0.0, -depth.min())),
-                    bottom_reached=bool(np.any((hb == 0) & (self.h0 > 0))))
+                    bottom_reached=bool(np.any((zb <= self.z0) & (self.h0 > 0))))
 
     def n_total(self):
         """Grains in the model (bed + suspended) + exported."""
