@@ -16,6 +16,7 @@ import numpy as np
 
 from ..core import boundaries
 from ..core import geometry as geo
+from ..core import loads
 from ..core import sph
 from ..core.health import Limit
 from ..core.sand import SandBed
@@ -180,7 +181,18 @@ class ScourCase:
                 'max_ridge': sc['max_ridge'], 'bottom_reached': float(sc['bottom_reached']),
                 'suspended': self.bed.n_suspended(),
                 'sand_grains': self.bed.n_total(), 'drive': self.drive_value(),
-                'flux': self.current_flux(), 'bed_velocity_ratio': self.bed.last_ratio}
+                'flux': self.current_flux(), 'bed_velocity_ratio': self.bed.last_ratio,
+                **self.piping()}
+
+    def piping(self):
+        """The seepage at the bed surface: ``exit_gradient``, the largest upward hydraulic
+        gradient leaving the bed (:attr:`SandBed.last_exit_gradient`, averaged over
+        sand.piping_time; 0 before the first bed update and where the seepage is downward), and
+        ``piping_safety_factor`` i_c / i_exit (:func:`isph_twin.core.loads.piping_safety_factor`:
+        capped at loads.FS_CAP)."""
+        i_exit = float(self.bed.last_exit_gradient)
+        return {'exit_gradient': i_exit,
+                'piping_safety_factor': loads.piping_safety_factor(self.bed.i_crit, i_exit)}
 
     def geometry(self):
         return [line for _, line in self.geometry_lines]
@@ -394,10 +406,25 @@ class SeawallOverflow(ScourCase):
                     ('ground', np.array([[0.0, -Ds], [L, -Ds], [L, 0.0]]))]
         if zones is not None:
             geometry.append(('mound', np.array([[0.0, 0.0], [0.0, hm], [lm, hm], [lm, 0.0]])))
+        # the wall above the landward ground: its landward face and crest from the particles,
+        # its sea face hydrostatic below the input level (the sea is not modelled); the
+        # moment about the landward toe (0, 0). The wall stands on the model's impermeable
+        # bottom: no uplift on its base.
+        self.faces = [loads.Face('sea_face', (-wc, 0.0), (-wc, zc), (-1.0, 0.0), 'hydrostatic'),
+                      loads.Face('crest', (-wc, zc), (0.0, zc), (0.0, 1.0)),
+                      loads.Face('land_face', (0.0, 0.0), (0.0, zc), (1.0, 0.0))]
+        self.toe = (0.0, 0.0)
         info = {'crest_height': zc, 'crest_width': wc, 'land_length': L, 'bed_depth': Ds,
                 'dx': dx, 'u_bc_flat': bed.u_bc_flat, 'fall_velocity': bed.ws,
                 'forcing': self.forcing_kind,
-                'sand_particles': int(np.count_nonzero(st.kind == sph.SAND))}
+                'sand_particles': int(np.count_nonzero(st.kind == sph.SAND)),
+                'i_crit': bed.i_crit,
+                'load': ('seawall above the landward ground (z >= 0), per metre of wall, x '
+                         'landward, moment about the landward toe (0, 0), landward '
+                         'overturning positive; land face and crest from the particle '
+                         'pressure, sea face hydrostatic below the input water level (the '
+                         'sea is not modelled; its ground taken at z = 0); no base uplift '
+                         '(the wall stands on the impermeable bottom of the model)')}
         super().__init__(cfg, model, bed, outlet, geometry, info)
 
     def check_input(self, kind, values):
@@ -445,6 +472,32 @@ class SeawallOverflow(ScourCase):
 
     def _after_step(self, dt):
         self.inlet.apply(self.model, dt)
+
+    def sea_level(self):
+        """The sea-side water level that loads the sea face [m]: the input level; with
+        ``seawall.forcing = inflow``, the crest plus the critical depth of the inflow's
+        discharge (Honma's overflow run backwards, h1 = (q / (c sqrt(2 g)))^(2/3))."""
+        if self.forcing_kind == 'water_level':
+            return self.level
+        q = self.inflow_u * self.inflow_depth
+        if q <= 0.0 or self.c <= 0.0:
+            return self.zc
+        return self.zc + (q / (self.c * math.sqrt(2.0 * self.g))) ** (2.0 / 3.0)
+
+    def wall_load(self):
+        """Load on the seawall (see ``info['load']``): ``seawall_fx`` [N/m] (landward +),
+        ``seawall_fz`` [N/m] (up +), ``seawall_moment`` [N m/m] about the landward toe
+        (landward overturning +), and the horizontal force of each side, ``seawall_fx_sea``
+        (hydrostatic, from the level) and ``seawall_fx_land`` (particles)."""
+        (fx, fz), m, parts = loads.structure_load(self.model, self.faces, self.toe,
+                                                  level=self.sea_level())
+        return {'seawall_fx': fx, 'seawall_fz': fz, 'seawall_moment': m,
+                'seawall_fx_sea': parts['sea_face'][0], 'seawall_fx_land': parts['land_face'][0]}
+
+    def observe(self, model=None):
+        out = super().observe(model)
+        out.update(self.wall_load())
+        return out
 
 
 # ------------------------------------------------------------------- pipeline in a current

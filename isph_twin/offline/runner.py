@@ -196,6 +196,8 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
         for msg in found:
             echo(f'state check failed: {msg}; the run will end as degraded')
     series = []
+    from isph_twin.core.loads import Peaks
+    peaks = Peaks(LOAD_KEYS)
     # bed profiles at the case's comparison times (Mao's pipeline: 11, 18, 25 s)
     snap_times = sorted(getattr(case, 'profile_times', ())) if scour and out_dir else []
     iters, residuals, dts = [], [], []
@@ -223,6 +225,9 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
         water_count['max'] = max(water_count['max'],
                                  int(np.count_nonzero(model.state.kind == sph.FLUID)))
         row.update({k: float(v) for k, v in case.observe(model).items()})
+        if probes is not None:
+            row.update(probes.row(model))
+        peaks.add(row['t'], row)
         if st.step > 0:
             check(checks.check_row(row, st.t))
         row['water_checks_ok'] = float(checks.state == 'ok')
@@ -383,6 +388,9 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
         summary['validation'] = pipeline_comparison(series)
     if probes is not None:
         summary['probes'] = probes.summary()
+    loads = load_summary(peaks, case)
+    if loads:
+        summary['loads'] = loads
     if sup is not None:
         summary['supervisor'] = sup.diagnostics()
     if cfg['checkpoint.dir'] or cfg['checkpoint.resume']:
@@ -555,6 +563,35 @@ def plot_scour_series(path, series, case):
     fig.savefig(path)
 
 
+# the load and seepage outputs whose extremes (with their times) go into summary['loads']
+LOAD_KEYS = ('seawall_fx', 'seawall_fz', 'seawall_moment', 'seawall_fx_sea', 'seawall_fx_land',
+             'exit_gradient', 'piping_safety_factor')
+LOAD_UNITS = {'seawall_fx': 'N/m', 'seawall_fz': 'N/m', 'seawall_moment': 'N m/m',
+              'seawall_fx_sea': 'N/m', 'seawall_fx_land': 'N/m', 'exit_gradient': '-',
+              'piping_safety_factor': '-'}
+
+
+def load_summary(peaks, case):
+    """The extremes of the load and seepage outputs over the recorded rows (every
+    output_interval: a peak between two rows is not seen), with their units, or {} for a
+    case without them."""
+    from isph_twin.core.loads import FS_CAP
+    rep = {k: dict(v, unit=LOAD_UNITS[k]) for k, v in peaks.report().items()
+           if v['max'] is not None}
+    if not rep:
+        return {}
+    out = {'sampled': 'at every recorded output (output_interval)', **rep}
+    if 'piping_safety_factor' in rep:
+        out['piping_safety_factor']['cap'] = FS_CAP
+        out['piping_safety_factor']['meaning'] = (
+            f'i_c / i_exit; {FS_CAP:g} where i_exit <= i_c / {FS_CAP:g} (also no or downward '
+            'seepage)')
+        out['i_crit'] = float(case.bed.i_crit)
+    if 'load' in getattr(case, 'info', {}):
+        out['load_model'] = case.info['load']
+    return out
+
+
 class _Probes:
     """``probes.csv``: the pressure at the points of ``probes.points`` after every step
     (:func:`isph_twin.core.probes.probe_pressure`; a step the supervisor rolls back stays in
@@ -584,6 +621,12 @@ class _Probes:
             self._w.writerow([repr(t)] + [repr(float(v)) for v in p])
             if self.rows % 200 == 0:
                 self._f.flush()
+
+    def row(self, model):
+        """The pressures now as series columns probe_0, probe_1, ... [Pa] (gauge)."""
+        from isph_twin.core.probes import probe_pressure
+        p = probe_pressure(model, self.points)
+        return {f'probe_{k}': float(v) for k, v in enumerate(p)}
 
     def summary(self):
         return {'file': 'probes.csv', 'columns': 't [s], p0.. [Pa] (gauge)',

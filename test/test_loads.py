@@ -1,0 +1,109 @@
+"""Loads on a structure and the piping safety factor (isph_twin/core/loads.py; issue 16,
+mechanisms I and III), and the seawall case's load outputs.
+
+- Still water in a tank: a "structure" made of the two side walls, modelled by the particles,
+  carries the closed-form loads, F = rho g h^2 / 2 on each wall (opposite signs: zero net), and
+  the moment of one wall about the foot of the other, within 1 %; a hydrostatic face from the
+  same level gives the same within the midpoint rule's error (0.1 %).
+- The seawall at its start (the sea below the crest, no water on the land side): the landward
+  force is the sea face's rho g eta^2 / 2 and the moment about the landward toe rho g eta^3 / 6
+  (exact but for the midpoint rule); nothing on the crest and the land face.
+- The piping safety factor i_c / i_exit, capped at FS_CAP for small, zero, downward or
+  non-finite exit gradients.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from isph_twin import params
+from isph_twin.cases import build
+from isph_twin.core import loads
+from isph_twin.core import sph
+from isph_twin.offline import runner
+
+
+@pytest.fixture(scope='module')
+def tank():
+    cfg = params.defaults()
+    cfg.update({'case': 'hydrostatic', 'solver.dx': 0.01})
+    case = build('hydrostatic', params.validate(cfg))
+    while case.model.state.t < 1.0:
+        case.model.step()
+    return case
+
+
+def test_tank_walls_as_one_structure_carry_the_closed_form_loads(tank):
+    m = tank.model
+    st = m.state
+    w = 0.4
+    h = np.count_nonzero(st.kind == sph.FLUID) * m.dx ** 2 / w
+    rg = m.rho0 * abs(m.gz)
+    top = h + 5 * m.dx
+    left = loads.Face('left', (0.0, 0.0), (0.0, top), (1.0, 0.0))
+    right = loads.Face('right', (w, 0.0), (w, top), (-1.0, 0.0))
+    (fx, fz), mom, parts = loads.structure_load(m, [left, right], about=(w, 0.0))
+    f0, m0 = rg * h * h / 2, rg * h ** 3 / 6
+    # the water pushes the left wall to -x, the right one to +x
+    assert parts['left'][0] == pytest.approx(-f0, rel=0.01)
+    assert parts['right'][0] == pytest.approx(f0, rel=0.01)
+    assert abs(fx) < 0.02 * f0 and fz == 0.0
+    # about the right wall's foot: the right wall's push turns it towards +x (M > 0), the
+    # left wall's towards -x
+    assert parts['right'][2] == pytest.approx(m0, rel=0.01)
+    assert parts['left'][2] == pytest.approx(-m0, rel=0.01)
+    # the same face, hydrostatic from the level h
+    hyd = loads.Face('right', (w, 0.0), (w, top), (-1.0, 0.0), 'hydrostatic')
+    (hx, _), hm, _ = loads.structure_load(m, [hyd], about=(w, 0.0), level=h)
+    assert hx == pytest.approx(f0, rel=1e-3) and hm == pytest.approx(m0, rel=1e-3)
+    with pytest.raises(ValueError, match='needs a water level'):
+        loads.structure_load(m, [hyd], about=(w, 0.0))
+
+
+def test_seawall_start_load_is_the_sea_side_hydrostatic_push():
+    cfg = params.defaults()
+    eta = 0.15                                    # below the crest (0.2 m): no overflow
+    cfg.update({'case': 'seawall_overflow', 'seawall.water_level': eta})
+    case = build('seawall_overflow', params.validate(cfg))
+    obs = case.observe()
+    rg = case.model.rho0 * abs(case.model.gz)
+    assert obs['seawall_fx'] == pytest.approx(rg * eta ** 2 / 2, rel=1e-3)
+    assert obs['seawall_fx_sea'] == obs['seawall_fx'] and obs['seawall_fx_land'] == 0.0
+    assert obs['seawall_moment'] == pytest.approx(rg * eta ** 3 / 6, rel=1e-3)
+    assert obs['seawall_fz'] == 0.0
+    assert obs['exit_gradient'] == 0.0 and obs['piping_safety_factor'] == loads.FS_CAP
+    assert 'hydrostatic below the input water level' in case.info['load']
+    # driven by an inflow instead: the level that gives its discharge by Honma's formula
+    case.forcing_kind = 'inflow'
+    case.set_inflow(1.0, 0.0, 0.0)
+    from isph_twin.cases.scour import honma_discharge
+    q, _ = honma_discharge(case.sea_level(), case.zc, case.c, case.g)
+    assert q == pytest.approx(case.inflow_u * case.inflow_depth, rel=1e-9)
+
+
+def test_piping_safety_factor_convention():
+    ic = 0.36
+    assert loads.piping_safety_factor(ic, 0.18) == pytest.approx(2.0)
+    assert loads.piping_safety_factor(ic, ic) == pytest.approx(1.0)
+    for small in (0.0, -0.5, ic / loads.FS_CAP, math.nan):
+        assert loads.piping_safety_factor(ic, small) == loads.FS_CAP
+
+
+def test_peaks_keep_extremes_with_their_times():
+    p = loads.Peaks(('a', 'b'))
+    for t, a in ((0.0, 1.0), (1.0, 3.0), (2.0, -2.0), (3.0, math.nan)):
+        p.add(t, {'a': a})
+    rep = p.report()
+    assert rep['a'] == {'max': 3.0, 't_at_max': 1.0, 'min': -2.0, 't_at_min': 2.0}
+    assert rep['b']['max'] is None
+    # the run summary: only what was seen, with units and the safety factor's cap
+    from types import SimpleNamespace
+    case = SimpleNamespace(bed=SimpleNamespace(i_crit=0.36), info={})
+    assert runner.load_summary(loads.Peaks(runner.LOAD_KEYS), case) == {}
+    p = loads.Peaks(runner.LOAD_KEYS)
+    p.add(0.5, {'exit_gradient': 0.18, 'piping_safety_factor': 2.0})
+    s = runner.load_summary(p, case)
+    assert s['piping_safety_factor']['min'] == 2.0 and s['piping_safety_factor']['cap'] == 100
+    assert s['exit_gradient']['t_at_max'] == 0.5 and s['exit_gradient']['unit'] == '-'
+    assert 'seawall_fx' not in s and s['i_crit'] == 0.36
