@@ -180,7 +180,13 @@ PARAMS = {p.name: p for p in [
     _p('probes.points', '-', '',
        'Pressure probes, "x,z; x,z; ..." [m] in the model frame (on or next to a wall face): '
        'sampled after every step by kernel interpolation of the water pressure '
-       '(isph_twin.core.probes) and written to probes.csv; empty: none.'),
+       '(isph_twin.core.probes) and written to probes.csv, and as probe_0, probe_1, ... '
+       'into series.csv; the node publishes each as probe_pressure_<k>; empty: none.'),
+    _p('probes.atmosphere', 'Pa', 101325.0,
+       'Atmospheric pressure added to the gauge pressure of the probes in the '
+       'sensor_msgs/FluidPressure messages of the node and the MCAP (whose definition is '
+       'absolute pressure); probes.csv and series.csv stay gauge. 0 publishes gauge '
+       'pressure.', 0.0, 2.0e5),
     # --- scour cases: idling when nothing flows
     _p('idle_speed', 'm/s', 0.01,
        'Scour cases: when the driving inflow is zero and no particle moves faster than this, '
@@ -310,6 +316,9 @@ PARAMS = {p.name: p for p in [
     _p('node.scour_rate', 'Hz', 20.0,
        'Most scour_depth (and scour_depth_stamped) messages per wall-clock second.',
        0.01, 1000.0),
+    _p('node.load_rate', 'Hz', 5.0,
+       'Most seawall_load, piping_safety_factor and probe_pressure_<k> messages per '
+       'wall-clock second; 0 switches these topics off.', 0.0, 1000.0),
     _p('node.bed_profile_rate', 'Hz', 5.0,
        'Most bed_profile clouds per wall-clock second; 0 switches the topic off.', 0.0, 100.0),
     _p('node.particles_rate', 'Hz', 2.0,
@@ -382,9 +391,10 @@ PARAMS = {p.name: p for p in [
     _p('rerun.scalar_fps', '1/s', 0.0,
        'Scalar samples (scour depth, forcing, solver figures) logged per second of simulated '
        'time outside particle frames (0: every sample offered).', 0.0, 1.0e6),
-    _p('rerun.color_by', '-', 'kind', 'Particle colours: by kind, or a colour map of speed or '
-       'pressure (walls and rock keep their kind colour).',
-       choices=('kind', 'speed', 'pressure')),
+    _p('rerun.color_by', '-', 'kind', 'Particle colours: by kind, or a colour map of speed, '
+       'pressure or hydraulic head P/(rho0 g) + z (water and the pore water of the sand: the '
+       'seepage; on the range of each frame) (walls and rock keep their kind colour).',
+       choices=('kind', 'speed', 'pressure', 'head')),
     _p('rerun.speed_max', 'm/s', 0.0,
        "Top of the speed colour map; 0 takes each frame's maximum.", 0.0, 1.0e3),
     _p('rerun.pressure_max', 'Pa', 0.0,

@@ -4,10 +4,10 @@ mechanisms I and III), and the seawall case's load outputs.
 - Still water in a tank: a "structure" made of the two side walls, modelled by the particles,
   carries the closed-form loads, F = rho g h^2 / 2 on each wall (opposite signs: zero net), and
   the moment of one wall about the foot of the other, within 1 %; a hydrostatic face from the
-  same level gives the same within the midpoint rule's error (0.1 %).
+  same level gives the closed form to 1e-5 (1000 midpoints).
 - The seawall at its start (the sea below the crest, no water on the land side): the landward
   force is the sea face's rho g eta^2 / 2 and the moment about the landward toe rho g eta^3 / 6
-  (exact but for the midpoint rule); nothing on the crest and the land face.
+  (to 1e-5); nothing on the crest and the land face.
 - The piping safety factor i_c / i_exit, capped at FS_CAP for small, zero, downward or
   non-finite exit gradients.
 """
@@ -56,7 +56,7 @@ def test_tank_walls_as_one_structure_carry_the_closed_form_loads(tank):
     # the same face, hydrostatic from the level h
     hyd = loads.Face('right', (w, 0.0), (w, top), (-1.0, 0.0), 'hydrostatic')
     (hx, _), hm, _ = loads.structure_load(m, [hyd], about=(w, 0.0), level=h)
-    assert hx == pytest.approx(f0, rel=1e-3) and hm == pytest.approx(m0, rel=1e-3)
+    assert hx == pytest.approx(f0, rel=1e-5) and hm == pytest.approx(m0, rel=1e-5)
     with pytest.raises(ValueError, match='needs a water level'):
         loads.structure_load(m, [hyd], about=(w, 0.0))
 
@@ -68,9 +68,9 @@ def test_seawall_start_load_is_the_sea_side_hydrostatic_push():
     case = build('seawall_overflow', params.validate(cfg))
     obs = case.observe()
     rg = case.model.rho0 * abs(case.model.gz)
-    assert obs['seawall_fx'] == pytest.approx(rg * eta ** 2 / 2, rel=1e-3)
+    assert obs['seawall_fx'] == pytest.approx(rg * eta ** 2 / 2, rel=1e-5)
     assert obs['seawall_fx_sea'] == obs['seawall_fx'] and obs['seawall_fx_land'] == 0.0
-    assert obs['seawall_moment'] == pytest.approx(rg * eta ** 3 / 6, rel=1e-3)
+    assert obs['seawall_moment'] == pytest.approx(rg * eta ** 3 / 6, rel=1e-5)
     assert obs['seawall_fz'] == 0.0
     assert obs['exit_gradient'] == 0.0 and obs['piping_safety_factor'] == loads.FS_CAP
     assert 'hydrostatic below the input water level' in case.info['load']
@@ -100,10 +100,51 @@ def test_peaks_keep_extremes_with_their_times():
     # the run summary: only what was seen, with units and the safety factor's cap
     from types import SimpleNamespace
     case = SimpleNamespace(bed=SimpleNamespace(i_crit=0.36), info={})
-    assert runner.load_summary(loads.Peaks(runner.LOAD_KEYS), case) == {}
-    p = loads.Peaks(runner.LOAD_KEYS)
+    assert runner.load_summary(loads.Peaks(loads.LOAD_KEYS), case) == {}
+    p = loads.Peaks(loads.LOAD_KEYS)
     p.add(0.5, {'exit_gradient': 0.18, 'piping_safety_factor': 2.0})
     s = runner.load_summary(p, case)
     assert s['piping_safety_factor']['min'] == 2.0 and s['piping_safety_factor']['cap'] == 100
     assert s['exit_gradient']['t_at_max'] == 0.5 and s['exit_gradient']['unit'] == '-'
     assert 'seawall_fx' not in s and s['i_crit'] == 0.36
+
+
+def test_offline_run_writes_the_loads_to_series_summary_mcap_and_rerun(tmp_path):
+    """``run_case`` of a coarse lab seawall (overflowing, 0.1 s) with the MCAP and Rerun sinks:
+    series.csv has the load, seepage and probe columns, summary.json their extremes, the bag
+    the node's load topics and the .rrd their series."""
+    import csv
+    import json
+
+    from isph_twin.io import bagio
+    from isph_twin.io.rerun_view import read_recording
+    from isph_twin.io.sinks import McapSink
+    from isph_twin.io.sinks import RerunSink
+    cfg = params.defaults()
+    cfg.update({'case': 'seawall_overflow', 'solver.dx': 0.02, 'seawall.land_length': 0.6,
+                'seawall.bed_depth': 0.1, 'probes.points': '0.0,0.01; 0.0,0.05',
+                'output_interval': 0.05, 'rerun.color_by': 'head'})
+    cfg = params.validate(cfg)
+    sinks = [McapSink(cfg, str(tmp_path / 'mcap')), RerunSink(cfg, path=str(tmp_path / 'r.rrd'))]
+    s = runner.run_case(cfg, out_dir=str(tmp_path), duration=0.1, progress=False, sinks=sinks)
+    assert s['status'] == 'ok'
+    with open(tmp_path / 'series.csv', newline='') as f:
+        rows = list(csv.DictReader(f))
+    for k in ('seawall_fx', 'seawall_moment', 'exit_gradient', 'piping_safety_factor',
+              'probe_0', 'probe_1'):
+        assert k in rows[0], k
+    rg = 1000.0 * 9.81
+    # the sea side at the configured level (0.26 m, over the 0.2-m crest): hydrostatic
+    # over the whole face, rho g (eta h - h^2/2) for h = 0.2
+    assert float(rows[0]['seawall_fx_sea']) == pytest.approx(rg * (0.26 * 0.2 - 0.02), 1e-5)
+    with open(tmp_path / 'summary.json') as f:
+        loads_ = json.load(f)['loads']
+    assert loads_['seawall_fx']['unit'] == 'N/m' and loads_['piping_safety_factor']['cap'] == 100
+    assert loads_['seawall_fx']['max'] == max(float(r['seawall_fx']) for r in rows)
+    with bagio.open_bag(str(tmp_path / 'mcap')) as bag:
+        counts = {n: t.count for n, t in bag.topics.items()}
+    for t in ('/seawall_load', '/piping_safety_factor', '/probe_pressure_0',
+              '/probe_pressure_1'):
+        assert counts[t] == len(rows), (t, counts)
+    rec = read_recording(str(tmp_path / 'r.rrd'))
+    assert len(rec['/series/seawall_fx']['sim_time']) == len(rows)

@@ -38,6 +38,13 @@ from .probes import probe_pressure
 # it is zero or downward): "at least FS_CAP"
 FS_CAP = 100.0
 
+# the load and seepage outputs whose extremes (with their times) the run summary and the node's
+# diagnostics report, and their units
+LOAD_UNITS = {'seawall_fx': 'N/m', 'seawall_fz': 'N/m', 'seawall_moment': 'N m/m',
+              'seawall_fx_sea': 'N/m', 'seawall_fx_land': 'N/m', 'exit_gradient': '-',
+              'piping_safety_factor': '-'}
+LOAD_KEYS = tuple(LOAD_UNITS)
+
 
 @dataclass
 class Face:
@@ -60,6 +67,11 @@ def hydrostatic_pressure(points, level, rho0, g):
 def face_pressure(model, face, spacing, level=None):
     """(points (P, 2), element length, pressure (P,) [Pa]) along ``face``: from the particles,
     or hydrostatic below ``level`` for a face whose source is 'hydrostatic'."""
+    if face.source == 'hydrostatic':
+        # no particles to interpolate: 1000 points make the midpoint rule's error negligible
+        # (1e-6 of the moment)
+        length = math.hypot(face.end[0] - face.start[0], face.end[1] - face.start[1])
+        spacing = min(spacing, length / 1000.0)
     pts, ds, _ = face_probes(face.start, face.end, spacing)
     if face.source == 'hydrostatic':
         if level is None:

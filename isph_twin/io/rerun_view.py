@@ -9,11 +9,13 @@ queue is full the frame is dropped and counted, so logging never stalls the solv
 Entity layout (constants below; the default blueprint is built from them):
 
 - ``scene/particles/<kind>``: ``Points2D`` per particle kind (water, wall, bed_sand,
-  suspended_sand, rock), radius dx/2, coloured by kind or by speed or pressure.
+  suspended_sand, rock), radius dx/2, coloured by kind or by speed, pressure or hydraulic
+  head P/(rho0 g) + z (the seepage through the sand).
 - ``scene/bed/initial`` (static) and ``scene/bed/current``: bed profiles, ``LineStrips2D``.
 - ``scene/geometry/<name>``: structure and nozzle outlines, static ``LineStrips2D``.
-- ``series/<name>``: ``Scalars`` (scour_depth, water_level, inflow, real_time_factor,
-  ppe_iterations, anything else given); ``logger/dropped_frames``: frames dropped so far.
+- ``series/<name>``: ``Scalars`` (scour_depth, water_level, inflow, seawall_fx,
+  seawall_moment, exit_gradient, piping_safety_factor, real_time_factor, ppe_iterations,
+  anything else given, e.g. probe_<k>); ``logger/dropped_frames``: frames dropped so far.
 
 Timelines: ``sim_time`` (a duration, seconds of simulated time) and ``step`` (a sequence).
 
@@ -66,7 +68,7 @@ OTHER_KIND_COLOR = (230, 0, 200)
 KIND_DRAW_ORDER = {1: 10.0, 4: 11.0, 2: 20.0, 0: 30.0, 5: 31.0, 3: 40.0}
 # kinds that keep their kind colour when colouring by speed or pressure (fixed solids)
 SOLID_KINDS = (1, 4)
-COLOR_BY = ('kind', 'speed', 'pressure')
+COLOR_BY = ('kind', 'speed', 'pressure', 'head')
 
 BED_INITIAL_COLOR = (235, 225, 190)
 BED_CURRENT_COLOR = (200, 30, 30)
@@ -78,12 +80,18 @@ SERIES_STYLE = {
     'scour_depth': ('scour depth [m]', (200, 30, 30)),
     'water_level': ('water level [m]', (40, 120, 230)),
     'inflow': ('inflow', (20, 170, 170)),
+    'seawall_fx': ('seawall force x [N/m]', (200, 90, 20)),
+    'seawall_moment': ('seawall moment about the landward toe [N m/m]', (120, 80, 40)),
+    'exit_gradient': ('exit gradient i_exit [-]', (30, 140, 60)),
+    'piping_safety_factor': ('piping safety factor i_c/i_exit [-]', (160, 30, 120)),
     'real_time_factor': ('real-time factor [-]', (120, 60, 200)),
     'ppe_iterations': ('PPE iterations', (230, 140, 20)),
 }
 SERIES_VIEWS = (
     ('Scour depth', ('scour_depth',)),
     ('Water level and inflow', ('water_level', 'inflow')),
+    ('Seawall load', ('seawall_fx', 'seawall_moment')),
+    ('Seepage and piping', ('exit_gradient', 'piping_safety_factor')),
     ('Real-time factor', ('real_time_factor',)),
     ('PPE iterations', ('ppe_iterations',)),
 )
@@ -193,11 +201,13 @@ class RerunLogger:
     for :data:`DEFAULT_URL`); one of them is required, both is fine. Non-loopback viewer hosts
     are refused unless ``allow_remote``. ``fps``: particle frames per second of *simulated*
     time (0: every frame). ``scalar_fps``: the same for scalars sent outside frames (0: every
-    call). ``dx``: particle spacing (point radius dx/2). ``color_by``: 'kind', 'speed' or
+    call). ``dx``: particle spacing (point radius dx/2). ``color_by``: 'kind', 'speed',
     'pressure' (colour map on [0, speed_max] or [0, pressure_max]; a bound <= 0 takes each
-    frame's maximum). ``queue_size``: frames waiting for the worker at most; a frame that
-    finds the queue full is dropped and counted (``block=True`` waits instead: offline
-    conversion). ``bounds``: (x0, x1, z0, z1) for the blueprint's initial scene view.
+    frame's maximum) or 'head' (P/rho_g + z on each frame's range: the seepage).
+    ``queue_size``: frames waiting for the worker at most; a frame that finds the queue full
+    is dropped and counted (``block=True`` waits instead: offline conversion). ``bounds``:
+    (x0, x1, z0, z1) for the blueprint's initial scene view. ``rho_g``: rho0 g [Pa/m] of
+    the head.
 
     Counters: ``logged`` (frames written), ``dropped`` (queue full), ``throttled`` (skipped by
     the frame rate), ``errors`` (frames the worker failed to log; ``last_error``).
@@ -206,7 +216,7 @@ class RerunLogger:
     def __init__(self, path=None, connect=None, fps=10.0, dx=0.01, color_by='kind',
                  app_id='isph_twin', queue_size=4, allow_remote=False, scalar_fps=0.0,
                  speed_max=0.0, pressure_max=0.0, bounds=None, block=False, recording_id=None,
-                 name=None, close_timeout=10.0):
+                 name=None, close_timeout=10.0, rho_g=9810.0):
         if path is None and connect in (None, False):
             raise ValueError('RerunLogger needs a path (.rrd file) or a viewer URL (connect)')
         if color_by not in COLOR_BY:
@@ -227,6 +237,7 @@ class RerunLogger:
         self.color_by = color_by
         self.speed_max = float(speed_max)
         self.pressure_max = float(pressure_max)
+        self.rho_g = float(rho_g)
         self.app_id = app_id
         self.block = bool(block)
         self.close_timeout = float(close_timeout)
@@ -338,6 +349,11 @@ class RerunLogger:
             p = _field(particles, 'p')
             if p is not None:
                 value = np.array(p, dtype=np.float32)
+        elif self.color_by == 'head':
+            p = _field(particles, 'p')
+            if p is not None and self.rho_g > 0.0:
+                z = np.asarray(_field(particles, 'pos'))[:, 1]
+                value = (np.asarray(p, float) / self.rho_g + z).astype(np.float32)
         bed_copy = None
         if bed is not None:
             x, zb = bed[0], bed[1]
@@ -546,15 +562,22 @@ class RerunLogger:
         radius = self.dx / 2.0
         colours = None
         if value is not None:
+            vmin = 0.0
+            moving = ~np.isin(kind, SOLID_KINDS)
             if value.ndim == 2:
                 value = np.hypot(value[:, 0], value[:, 1])
                 vmax = self.speed_max
+            elif self.color_by == 'head':
+                # the head's range over the frame's water and sand
+                vmax = 0.0
+                if moving.any():
+                    vmin = float(np.nanmin(value[moving]))
+                    vmax = float(np.nanmax(value[moving]))
             else:
                 vmax = self.pressure_max
-            if not vmax > 0.0:
-                moving = ~np.isin(kind, SOLID_KINDS)
+            if not vmax > vmin:
                 vmax = float(np.nanmax(value[moving])) if moving.any() else 1.0
-            colours = colormap(value, vmax)
+            colours = colormap(value, vmax, vmin)
         present = np.unique(kind)
         self._seen_kinds.update(int(k) for k in present)
         for k in sorted(self._seen_kinds):
@@ -625,7 +648,8 @@ def logger_from_config(cfg, path=None, connect=None, **overrides):
           'speed_max': cfg.get('rerun.speed_max', 0.0),
           'pressure_max': cfg.get('rerun.pressure_max', 0.0),
           'allow_remote': cfg.get('rerun.allow_remote', False),
-          'dx': cfg.get('solver.dx', 0.01)}
+          'dx': cfg.get('solver.dx', 0.01),
+          'rho_g': cfg.get('solver.rho0', 1000.0) * cfg.get('solver.gravity', 9.81)}
     kw.update(overrides)
     return RerunLogger(path=path, connect=connect, **kw)
 

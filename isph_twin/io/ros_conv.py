@@ -9,6 +9,9 @@
   own ``fields`` description (any layout, not only ours);
 - the twin's two clouds: ``particles`` (x, y = 0, z, vx, vz, pressure as float32, kind as uint8)
   and ``bed_profile`` (x, y = 0, z, scour_depth as float32);
+- the seawall load as ``geometry_msgs/WrenchStamped`` (force x, z per metre of wall, torque y =
+  the moment about the frame's origin, the landward toe) and a probe as
+  ``sensor_msgs/FluidPressure``;
 - ``diagnostic_msgs/DiagnosticStatus`` from a level name and a dict of values (the level field is
   ``bytes`` in rclpy: ``b'\\x01'`` is WARN).
 
@@ -217,6 +220,27 @@ def cloud_bytes(n_points, fields=PARTICLE_FIELDS):
 
 
 # ------------------------------------------------------------------------------- diagnostics
+def wrench_stamped(hdr, fx, fz, moment):
+    """geometry_msgs/WrenchStamped of a load per metre of structure in the model plane: force
+    (fx, 0, fz) [N/m], torque (0, moment, 0) [N m/m]. In the model frame (x landward, z up,
+    y = z cross x, REP-103 right-handed) a positive torque about +y turns z towards x: the
+    structure's top towards +x, the landward overturning of the seawall about its landward
+    toe (the frame's origin)."""
+    from geometry_msgs.msg import WrenchStamped
+    msg = WrenchStamped(header=hdr)
+    msg.wrench.force.x, msg.wrench.force.z = float(fx), float(fz)
+    msg.wrench.torque.y = float(moment)
+    return msg
+
+
+def fluid_pressure(hdr, gauge, atmosphere, variance=0.0):
+    """sensor_msgs/FluidPressure: ``gauge`` [Pa] plus ``atmosphere`` [Pa] (the message holds
+    absolute pressure; atmosphere 0 publishes gauge); variance 0 means unknown."""
+    from sensor_msgs.msg import FluidPressure
+    return FluidPressure(header=hdr, fluid_pressure=float(gauge) + float(atmosphere),
+                         variance=float(variance))
+
+
 def _text(v):
     if isinstance(v, bool):
         return 'true' if v else 'false'

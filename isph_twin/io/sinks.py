@@ -30,6 +30,10 @@ real-time factor in the diagnostics), the node's topics:
 - ``/bed_profile`` and ``/particles`` (sensor_msgs/PointCloud2, :mod:`isph_twin.io.ros_conv`);
   skipped at an output when nothing has moved since the last cloud (idle model: the clouds
   would be identical);
+- ``/seawall_load`` (geometry_msgs/WrenchStamped, the seawall case: force x landward and z up
+  [N/m], torque y = moment about the landward toe [N m/m]), ``/piping_safety_factor``
+  (std_msgs/Float64, scour cases) and ``/probe_pressure_<k>`` (sensor_msgs/FluidPressure, gauge
+  plus ``probes.atmosphere`` [Pa]) per point of ``probes.points``, from the recorded row;
 - ``/diagnostics`` (diagnostic_msgs/DiagnosticArray; state, sim_time, step, particles,
   real_time_factor over the output interval, ppe_iterations, ppe_residual, ...), and a last
   one with the final state;
@@ -41,7 +45,9 @@ them; inputs and diagnostics reliable, volatile, depth 10.
 Rerun (:class:`RerunSink`): a :class:`isph_twin.io.rerun_view.RerunLogger` from the ``rerun.*``
 parameters; the outlines once (static), then a frame offered after every step (the logger
 throttles itself to ``rerun.fps`` per simulated second) with the scalars scour_depth, the drive
-(water_level or inflow), real_time_factor and ppe_iterations.
+(water_level or inflow), real_time_factor and ppe_iterations, and at every recorded output the
+load and seepage scalars of the row (:data:`LOAD_SERIES`: seawall_fx, seawall_moment,
+exit_gradient, piping_safety_factor, probe_<k>).
 """
 
 import collections
@@ -58,6 +64,20 @@ RUN_RECORD = 'isph_twin_run'
 LEVELS = {'running': 'OK', 'ok': 'OK', 'interrupted': 'WARN', 'degraded': 'WARN',
           'diverged': 'ERROR', 'failed': 'ERROR'}
 MAX_SINK_ERRORS = 5          # a sink that failed this often is closed and left out
+# the load and seepage scalars of a row that the Rerun sink logs as series (and probe_<k>)
+LOAD_SERIES = ('seawall_fx', 'seawall_moment', 'exit_gradient', 'piping_safety_factor')
+
+
+def load_scalars(row):
+    """The load and seepage scalars of a series row (LOAD_SERIES and the probes)."""
+    return {k: float(v) for k, v in row.items()
+            if (k in LOAD_SERIES or k.startswith('probe_')) and v is not None}
+
+
+def probe_count(cfg):
+    """The number of points of ``probes.points`` in a flat config (0 without it)."""
+    from isph_twin.core.probes import parse_points
+    return len(parse_points(cfg.get('probes.points', '') or ''))
 
 
 # ------------------------------------------------------------------------------- guarding
@@ -250,10 +270,15 @@ class McapSink:
         self.kind = None
         self.scour = False
         self.clouds_skipped = 0
+        self.loads = False
+        self.probes = probe_count(self.cfg)
+        self.atmosphere = float(self.cfg.get('probes.atmosphere', 0.0))
         self._closed = False
 
     def begin(self, case):
         from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import WrenchStamped
+        from sensor_msgs.msg import FluidPressure
         from geometry_msgs.msg import PointStamped
         from geometry_msgs.msg import TwistStamped
         from sensor_msgs.msg import PointCloud2
@@ -270,6 +295,12 @@ class McapSink:
             self.rec.add_topic('/scour_depth', Float64, latched)
             self.rec.add_topic('/scour_depth_stamped', PointStamped, latched)
             self.rec.add_topic('/bed_profile', PointCloud2, latched)
+            self.rec.add_topic('/piping_safety_factor', Float64, latched)
+        self.loads = hasattr(case, 'wall_load')
+        if self.loads:
+            self.rec.add_topic('/seawall_load', WrenchStamped, latched)
+        for k in range(self.probes):
+            self.rec.add_topic(f'/probe_pressure_{k}', FluidPressure, latched)
         self.rec.add_topic('/particles', PointCloud2, latched)
         self.rec.add_topic('/diagnostics', DiagnosticArray, 10)
         geo = _geometry(case)
@@ -310,6 +341,14 @@ class McapSink:
             self.rec.write('/scour_depth_stamped',
                            PointStamped(header=hdr, point=_point(x=row['x_at_max'], z=depth)),
                            ns)
+            self.rec.write('/piping_safety_factor',
+                           Float64(data=float(row['piping_safety_factor'])), ns)
+        if self.loads:
+            self.rec.write('/seawall_load', ros_conv.wrench_stamped(
+                hdr, row['seawall_fx'], row['seawall_fz'], row['seawall_moment']), ns)
+        for k in range(self.probes):
+            self.rec.write(f'/probe_pressure_{k}', ros_conv.fluid_pressure(
+                hdr, row[f'probe_{k}'], self.atmosphere), ns)
         if self.moved:
             if self.scour:
                 self.rec.write('/bed_profile', ros_conv.bed_profile_cloud(
@@ -350,6 +389,7 @@ class McapSink:
             values['x_at_max_depth'] = float(row['x_at_max'])
         if self.kind is not None:
             values['forcing'] = float(row['drive'])
+        values.update(load_scalars(row))
         level = LEVELS.get(state, 'WARN')
         arr = DiagnosticArray(header=hdr)
         arr.status = [ros_conv.diagnostic_status(DIAG_NAME, level, state, values,
@@ -430,6 +470,9 @@ class RerunSink:
 
     def output(self, case, row):
         self.rate.output(float(row['t']), float(row['wall_s']))
+        scalars = {k: v for k, v in load_scalars(row).items() if math.isfinite(v)}
+        if scalars and self.lg is not None:
+            self.lg.log_scalars(float(row['t']), int(row['step']), scalars)
 
     def _frame(self, case, info, wall_s):
         st = case.model.state

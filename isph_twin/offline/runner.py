@@ -196,6 +196,7 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
         for msg in found:
             echo(f'state check failed: {msg}; the run will end as degraded')
     series = []
+    from isph_twin.core.loads import LOAD_KEYS
     from isph_twin.core.loads import Peaks
     peaks = Peaks(LOAD_KEYS)
     # bed profiles at the case's comparison times (Mao's pipeline: 11, 18, 25 s)
@@ -563,19 +564,12 @@ def plot_scour_series(path, series, case):
     fig.savefig(path)
 
 
-# the load and seepage outputs whose extremes (with their times) go into summary['loads']
-LOAD_KEYS = ('seawall_fx', 'seawall_fz', 'seawall_moment', 'seawall_fx_sea', 'seawall_fx_land',
-             'exit_gradient', 'piping_safety_factor')
-LOAD_UNITS = {'seawall_fx': 'N/m', 'seawall_fz': 'N/m', 'seawall_moment': 'N m/m',
-              'seawall_fx_sea': 'N/m', 'seawall_fx_land': 'N/m', 'exit_gradient': '-',
-              'piping_safety_factor': '-'}
-
-
 def load_summary(peaks, case):
     """The extremes of the load and seepage outputs over the recorded rows (every
     output_interval: a peak between two rows is not seen), with their units, or {} for a
     case without them."""
     from isph_twin.core.loads import FS_CAP
+    from isph_twin.core.loads import LOAD_UNITS
     rep = {k: dict(v, unit=LOAD_UNITS[k]) for k, v in peaks.report().items()
            if v['max'] is not None}
     if not rep:

@@ -22,6 +22,8 @@ import threading
 import time
 import traceback
 
+from isph_twin.core.loads import LOAD_KEYS
+from isph_twin.core.loads import Peaks
 from isph_twin.io.ros_conv import NS_PER_S
 from isph_twin.io.ros_conv import seconds_to_ns
 from isph_twin.twin.forcing import ForcingSeries
@@ -131,7 +133,8 @@ def _suffix(held):
 class Runner:
     """Drives a Twin from input samples on a worker thread. No rclpy: the clock is a callable
     returning node-clock nanoseconds, ``sink`` gets the outputs (publish_scour,
-    publish_bed_profile, publish_particles: stamp in ns and the Twin's data), ``log`` is a
+    publish_bed_profile, publish_particles: stamp in ns and the Twin's data; publish_loads,
+    where the sink has it: stamp and :meth:`isph_twin.twin.twin.Twin.observe`'s dict), ``log`` is a
     logger with info/warning/error. Thread use: :meth:`offer`, :meth:`reject`, :meth:`request`
     and :meth:`report` from the executor; :meth:`run` on the worker."""
 
@@ -181,6 +184,9 @@ class Runner:
         self.max_depth = float('nan')
         self.bottom_reached = False
         self.checks = self._new_checks()
+        # the newest observed scalars and the extremes of the load outputs since the start
+        self.obs = {}
+        self.peaks = Peaks(LOAD_KEYS)
         self.accepted = 0
         self.rejected = 0
         self.rejected_by = collections.Counter()
@@ -330,6 +336,7 @@ class Runner:
             ('wall_guard_corrections', checks.guard_corrections),
             ('particles_left', checks.particles_left),
         ])
+        values.update(self._load_values())
         for kind, (stamp, vals) in sorted(recorded.items()):
             values[f'recorded_{kind}'] = _values_text(vals)
         if sup is not None:
@@ -591,6 +598,8 @@ class Runner:
             self.busy_s = 0.0
             self._prev_report = None
             self.checks = self._new_checks()
+            self.obs = {}
+            self.peaks.reset()
         self._log.info(f'reset: model time 0 is stamp {self.t0_ns / NS_PER_S:.9f} s')
         self.start_outputs()
 
@@ -615,15 +624,28 @@ class Runner:
         s = self.settings
         now = self._mono()
         stamp = self.stamp_ns()
-        if self._due('scour', s['node.scour_rate'], now, force):
+        scour_due = self._due('scour', s['node.scour_rate'], now, force)
+        load_due = self._due('loads', s['node.load_rate'], now, force)
+        obs = None
+        if scour_due or load_due:
+            obs = self._observe()
+        if scour_due:
             sc = self.tw.scour()
             self.max_depth = float(sc['max_depth'])
             self.bottom_reached = bool(sc.get('bottom_reached', False))
-            case = getattr(self.tw, 'case', None)
-            if self.steps and hasattr(case, 'observe'):
-                self._warn_checks(self.checks.check_row(case.observe(), self.sim_t))
+            if self.steps and obs:
+                self._warn_checks(self.checks.check_row(obs, self.sim_t))
             self._sink.publish_scour(stamp, sc)
             self.published['scour'] += 1
+        if load_due and obs:
+            fn = getattr(self._sink, 'publish_loads', None)
+            if fn is not None:
+                fn(stamp, obs)
+                self.published['loads'] += 1
+            if self.outputs is not None:
+                # the same row the offline runner hands its sinks (Rerun logs its scalars)
+                row = {'t': self.sim_t, 'step': self.steps, 'wall_s': now - self._t_run, **obs}
+                self.outputs.call('output', self.tw.case, row)
         if self._due('bed_profile', s['node.bed_profile_rate'], now, force):
             self._sink.publish_bed_profile(stamp, self.tw.bed_profile())
             self.published['bed_profile'] += 1
@@ -632,6 +654,39 @@ class Runner:
             self.n_particles = len(parts['kind'])
             self._sink.publish_particles(stamp, parts)
             self.published['particles'] += 1
+
+    def _observe(self):
+        """The twin's observed scalars (:meth:`isph_twin.twin.twin.Twin.observe`: scour,
+        seepage, wall load, probes), kept for the diagnostics with their extremes."""
+        fn = getattr(self.tw, 'observe', None)
+        if fn is None:
+            case = getattr(self.tw, 'case', None)
+            fn = getattr(case, 'observe', None)
+        if fn is None:
+            return {}
+        obs = {k: float(v) for k, v in fn().items()}
+        self.obs = obs
+        self.peaks.add(self.sim_t, obs)
+        return obs
+
+    def _load_values(self):
+        """Diagnostics of the load and seepage outputs: the newest value, the largest (the
+        smallest safety factor) and its simulated time."""
+        out = collections.OrderedDict()
+        obs = self.obs
+        rep = self.peaks.report()
+        for k in LOAD_KEYS:
+            if k not in obs:
+                continue
+            out[k] = obs[k]
+            which = 'min' if k == 'piping_safety_factor' else 'max'
+            v, t = rep[k][which], rep[k][f't_at_{which}']
+            out[f'{k}_{which}'] = float('nan') if v is None else v
+            out[f'{k}_{which}_t'] = float('nan') if t is None else t
+        for k in sorted(obs):
+            if k.startswith('probe_'):
+                out[k] = obs[k]
+        return out
 
 
 # ------------------------------------------------------------------------------ outputs

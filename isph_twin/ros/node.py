@@ -8,7 +8,15 @@ reliable, transient local), its stamped companion ``scour_depth_stamped``
 (geometry_msgs/PointStamped: point.x = where the scour is deepest, point.z = the maximum scour
 depth, a positive depth below the initial bed, not an elevation), ``bed_profile`` and
 ``particles`` (sensor_msgs/PointCloud2, see :mod:`isph_twin.io.ros_conv`; reliable, transient
-local: a late subscriber gets the last good cloud) and ``/diagnostics``. Services ``~/reset``
+local: a late subscriber gets the last good cloud) and ``/diagnostics``. Loads and seepage
+(issue 16; at most ``node.load_rate`` per second, reliable, transient local):
+``seawall_load`` (geometry_msgs/WrenchStamped, seawall case only: wrench.force.x [N per metre
+of wall, landward +], force.z [N/m, up +], torque.y [N m/m], the moment about the landward toe,
+which is the frame's origin, landward overturning +; see
+:func:`isph_twin.io.ros_conv.wrench_stamped`), ``piping_safety_factor`` (std_msgs/Float64,
+i_c / i_exit, capped at 100: :mod:`isph_twin.core.loads`) and one ``probe_pressure_<k>``
+(sensor_msgs/FluidPressure, gauge pressure plus ``probes.atmosphere`` [Pa], variance 0 =
+unknown) per point of ``probes.points``. Services ``~/reset``
 (std_srvs/Trigger) and ``~/pause`` (std_srvs/SetBool). Every parameter of
 :data:`isph_twin.params.PARAMS` is a ROS parameter; the ``node.*`` ones can change live, the
 model ones are read-only.
@@ -26,9 +34,9 @@ step and never stamps an output ahead of it.
 
 QoS. Inputs: best effort, keep last ``node.input_queue`` (matches reliable and best-effort
 publishers; only the newest forcing matters). scour_depth, scour_depth_stamped, bed_profile,
-particles: reliable, transient local, depth 1. /diagnostics: reliable, depth 10, on the steady
-clock (it keeps coming when /clock stalls); its header, like every output header, carries the
-simulated time.
+particles and the load topics: reliable, transient local, depth 1. /diagnostics: reliable,
+depth 10, on the steady clock (it keeps coming when /clock stalls); its header, like every
+output header, carries the simulated time.
 
 Threads. Subscriptions, services, parameter and diagnostics callbacks run on the executor and never
 block: a sample passes the cheap checks (finite, frame, stamp order and skew) there and goes into a
@@ -74,6 +82,7 @@ import traceback
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from geometry_msgs.msg import TwistStamped
+from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock
 from rclpy.clock import ClockType
@@ -83,6 +92,7 @@ from rclpy.qos import DurabilityPolicy
 from rclpy.qos import HistoryPolicy
 from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
+from sensor_msgs.msg import FluidPressure
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool
@@ -191,15 +201,28 @@ class TwinNode(Node):
         self._pub_bed = self.create_publisher(PointCloud2, 'bed_profile', latched)
         self._pub_parts = self.create_publisher(PointCloud2, 'particles', latched)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        # loads and seepage (issue 16): the wall load where the case has one, the piping
+        # safety factor of every scour case, one FluidPressure topic per probe
+        self._atmosphere = cfg['probes.atmosphere']
+        self._pub_load = None
+        if hasattr(self.tw.case, 'wall_load'):
+            self._pub_load = self.create_publisher(WrenchStamped, 'seawall_load', latched)
+        self._pub_fs = self.create_publisher(Float64, 'piping_safety_factor', latched)
+        self._pub_probes = [self.create_publisher(FluidPressure, f'probe_pressure_{k}', latched)
+                            for k in range(len(self.tw.probe_points))]
         self._sub_level = self.create_subscription(PointStamped, 'water_level',
                                                    self._on_water_level, inputs)
         self._sub_inflow = self.create_subscription(TwistStamped, 'inflow',
                                                     self._on_inflow, inputs)
         if self.recording is not None:
             try:
-                for pub, qos in ((self._pub_scour, latched), (self._pub_scour_st, latched),
-                                 (self._pub_bed, latched), (self._pub_parts, latched),
-                                 (self._pub_diag, 10)):
+                pubs = [(self._pub_scour, latched), (self._pub_scour_st, latched),
+                        (self._pub_bed, latched), (self._pub_parts, latched),
+                        (self._pub_diag, 10), (self._pub_fs, latched)]
+                pubs += [(p, latched) for p in self._pub_probes]
+                if self._pub_load is not None:
+                    pubs.append((self._pub_load, latched))
+                for pub, qos in pubs:
                     self.recording.add_topic(pub.topic_name, pub.msg_type, qos)
                 # inputs: what the bags and `isph-twin replay` offer (reliable, depth 10)
                 self.recording.add_topic(self._sub_level.topic_name, PointStamped, 10)
@@ -406,6 +429,20 @@ class TwinNode(Node):
         msg.point.x = float(sc['x_at_max'])
         msg.point.z = depth
         self._publish(self._pub_scour_st, msg)
+
+    def publish_loads(self, stamp_ns, obs):
+        """seawall_load (WrenchStamped: force x landward and z up [N/m], torque y = the
+        moment about the landward toe, the frame's origin [N m/m]), piping_safety_factor
+        (Float64) and probe_pressure_<k> (FluidPressure: gauge + probes.atmosphere [Pa])."""
+        hdr = self._header(stamp_ns)
+        if self._pub_load is not None and 'seawall_fx' in obs:
+            self._publish(self._pub_load, ros_conv.wrench_stamped(
+                hdr, obs['seawall_fx'], obs['seawall_fz'], obs['seawall_moment']))
+        if 'piping_safety_factor' in obs:
+            self._publish(self._pub_fs, Float64(data=float(obs['piping_safety_factor'])))
+        for k, pub in enumerate(self._pub_probes):
+            self._publish(pub, ros_conv.fluid_pressure(hdr, obs[f'probe_{k}'],
+                                                       self._atmosphere))
 
     def publish_bed_profile(self, stamp_ns, profile):
         x, zb, zb0 = profile

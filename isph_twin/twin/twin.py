@@ -63,6 +63,11 @@ class Twin:
 
     def __init__(self, cfg):
         self.cfg = twin_config(cfg)
+        from isph_twin.core.probes import parse_points
+        try:
+            self.probe_points = parse_points(self.cfg['probes.points'])
+        except ValueError as e:
+            raise ValueError(f'probes.points: {e}') from None
         self._build()
 
     def _build(self):
@@ -152,6 +157,20 @@ class Twin:
         st = self.case.state
         return {'pos': st.pos.copy(), 'vel': st.vel.copy(), 'p': st.p.copy(),
                 'kind': st.kind.astype(np.uint8)}
+
+    def observe(self):
+        """The case's observed scalars (:meth:`ScourCase.observe`: scour, seepage and, for the
+        seawall, the wall load) and the probes' gauge pressures as probe_0, probe_1, ...
+        [Pa]."""
+        out = dict(self.case.observe())
+        out.update({f'probe_{k}': float(v) for k, v in enumerate(self.probe_pressure())})
+        return out
+
+    def probe_pressure(self):
+        """Gauge pressure [Pa] at the points of probes.points
+        (:func:`isph_twin.core.probes.probe_pressure`)."""
+        from isph_twin.core.probes import probe_pressure
+        return probe_pressure(self.case.model, self.probe_points)
 
     def geometry(self):
         """Static polylines of the structure (tank, nozzle, seawall), (M, 2) arrays."""

@@ -1,0 +1,143 @@
+"""The node's load and seepage outputs over DDS (issue 16): a coarse lab seawall
+(``python -m isph_twin.cli node``, own process, ROS_DOMAIN_ID 47, localhost discovery) with two
+probes on the landward face, recording MCAP and Rerun, driven by sea levels below the crest
+(the land side stays dry and the model idles: the load is the sea side's alone).
+
+- ``seawall_load`` (geometry_msgs/WrenchStamped): force.x = rho g eta^2 / 2 [N/m] and torque.y
+  = rho g eta^3 / 6 [N m/m] about the landward toe for the level eta in force, within 0.1 %; stamped like ``scour_depth_stamped``, in the model frame; it follows
+  a new level;
+- ``piping_safety_factor`` (std_msgs/Float64): the cap, 100, with no seepage;
+- ``probe_pressure_<k>`` (sensor_msgs/FluidPressure): a dry probe reads the atmosphere;
+- the diagnostics carry the load's maximum with its time; the bag and the .rrd hold the new
+  topics and series;
+- bad probe points and out-of-range load parameters stop the node at start-up (exit 2) with
+  the reason.
+"""
+
+import signal
+
+import pytest
+
+from isph_twin.io import bagio
+from isph_twin.io import ros_conv
+import node_client as nc
+
+DOMAIN = 47
+RHO_G = 1000.0 * 9.81
+SEAWALL = {
+    'case': 'seawall_overflow',
+    'solver.dx': 0.02,
+    'seawall.land_length': 0.6,
+    'seawall.bed_depth': 0.1,
+    'seawall.water_level': 0.15,
+    'probes.points': '0.0,0.01; 0.0,0.05',
+    'node.load_rate': 20.0,
+    'node.diagnostics_rate': 4.0,
+    'node.lag_warn': 1000.0,
+    'node.pacing': 'realtime',
+    'rerun.fps': 20.0,
+}
+
+
+@pytest.mark.parametrize('arg, reason', [
+    ('probes.points:=1,2,3', 'probes.points: probe 0'),
+    ('probes.atmosphere:=-1.0', 'probes.atmosphere: -1.0 [Pa] is below the minimum 0.0'),
+    ('node.load_rate:=-1.0', 'node.load_rate: -1.0 [Hz] is below the minimum 0.0'),
+])
+def test_bad_load_parameters_exit_2_with_the_reason(tmp_path, arg, reason):
+    path = nc.write_params_file(tmp_path / 'seawall.yaml', SEAWALL)
+    proc = nc.NodeProcess(['--ros-args', '--params-file', path, '-p', arg], DOMAIN,
+                          tmp_path / 'node.log')
+    code = proc.wait(90)
+    out = proc.output()
+    proc.stop()
+    assert code == 2 and reason in out, out
+    assert 'Traceback' not in out
+
+
+@pytest.fixture(scope='module')
+def client():
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.qos import DurabilityPolicy
+    from rclpy.qos import QoSProfile
+    from rclpy.qos import ReliabilityPolicy
+    from sensor_msgs.msg import FluidPressure
+    from std_msgs.msg import Float64
+    c = nc.Client(DOMAIN)
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    for topic, mtype in (('seawall_load', WrenchStamped), ('piping_safety_factor', Float64),
+                         ('probe_pressure_0', FluidPressure),
+                         ('probe_pressure_1', FluidPressure)):
+        c.node.create_subscription(mtype, topic, c._recorder(topic), latched)
+    yield c
+    c.close()
+
+
+def _load_is(client, eta):
+    msg = client.last('seawall_load')
+    return msg is not None and abs(msg.wrench.force.x - RHO_G * eta ** 2 / 2) < 1e-3 * (
+        RHO_G * eta ** 2 / 2)
+
+
+def test_node_publishes_records_and_logs_the_wall_load(client, tmp_path):
+    bag_dir, rrd = tmp_path / 'bag', tmp_path / 'run.rrd'
+    path = nc.write_params_file(tmp_path / 'seawall.yaml', SEAWALL)
+    proc = nc.NodeProcess(['--config', path, '--mcap', str(bag_dir), '--rerun', str(rrd)],
+                          DOMAIN, tmp_path / 'node.log')
+    try:
+        # before any input: the configured level (0.15 m, below the 0.2-m crest)
+        client.spin_until(lambda: _load_is(client, 0.15) and client.count('probe_pressure_1')
+                          and client.count('piping_safety_factor')
+                          and client.count('scour_depth_stamped'), 90,
+                          what='first load outputs', proc=proc)
+        msg = client.last('seawall_load')
+        assert msg.header.frame_id == 'isph_twin'
+        assert msg.header.stamp == client.last('scour_depth_stamped').header.stamp
+        assert msg.wrench.torque.y == pytest.approx(RHO_G * 0.15 ** 3 / 6, rel=1e-3)
+        assert msg.wrench.force.z == 0.0 and msg.wrench.force.y == 0.0
+        assert msg.wrench.torque.x == 0.0 and msg.wrench.torque.z == 0.0
+        assert client.last('piping_safety_factor').data == 100.0
+        for k in (0, 1):           # dry probes on the land face: the atmosphere
+            p = client.last(f'probe_pressure_{k}')
+            assert p.fluid_pressure == 101325.0 and p.variance == 0.0
+        # a measured level: the load follows it
+        tick = nc.Ticker(0.05, lambda: client.water_level(0.18))
+        client.spin_until(lambda: _load_is(client, 0.18), 60, tick=tick, what='load at 0.18 m',
+                          proc=proc)
+        assert client.last('seawall_load').wrench.torque.y == pytest.approx(
+            RHO_G * 0.18 ** 3 / 6, rel=1e-3)
+
+        def diag_has_max():
+            d = client.diagnostics()
+            return d is not None and float(d[2].get('seawall_fx_max', 'nan')) > 0.9 * (
+                RHO_G * 0.18 ** 2 / 2)
+        client.spin_until(diag_has_max, 30, tick=tick, what='load maximum in diagnostics',
+                          proc=proc)
+        d = client.diagnostics()[2]
+        assert float(d['seawall_fx_max']) == pytest.approx(RHO_G * 0.18 ** 2 / 2, rel=1e-3)
+        assert 0.0 <= float(d['seawall_fx_max_t']) <= float(d['sim_time'])
+        assert float(d['piping_safety_factor_min']) == 100.0
+        assert float(d['probe_0']) == 0.0 and 'exit_gradient' in d
+    finally:
+        code = proc.stop(sig=signal.SIGTERM)
+    assert code == 0, proc.output()[-4000:]
+
+    problems = []
+    with bagio.open_bag(str(bag_dir), warn=problems.append) as bag:
+        msgs = list(bag.messages())
+        types = {n: t.type for n, t in bag.topics.items()}
+    assert problems == []
+    assert types['/seawall_load'] == 'geometry_msgs/msg/WrenchStamped'
+    assert types['/piping_safety_factor'] == 'std_msgs/msg/Float64'
+    assert types['/probe_pressure_0'] == 'sensor_msgs/msg/FluidPressure'
+    loads = [m.msg for m in msgs if m.topic == '/seawall_load']
+    assert loads and max(m.wrench.force.x for m in loads) == pytest.approx(
+        RHO_G * 0.18 ** 2 / 2, rel=1e-3)
+    assert all(ros_conv.stamp_to_ns(m.header.stamp) > 0 for m in loads)
+
+    from isph_twin.io.rerun_view import read_recording
+    rec = read_recording(str(rrd))
+    for name in ('seawall_fx', 'seawall_moment', 'exit_gradient', 'piping_safety_factor',
+                 'probe_0'):
+        assert len(rec[f'/series/{name}']['sim_time']) >= 2, name
