@@ -4,8 +4,8 @@ probes on the landward face, recording MCAP and Rerun, driven by sea levels belo
 (the land side stays dry and the model idles: the load is the sea side's alone).
 
 - ``seawall_load`` (geometry_msgs/WrenchStamped): force.x = rho g eta^2 / 2 [N/m] and torque.y
-  = rho g eta^3 / 6 [N m/m] about the landward toe for the level eta in force, within 0.1 %; stamped like ``scour_depth_stamped``, in the model frame; it follows
-  a new level;
+  = rho g eta^3 / 6 [N m/m] about the landward toe for the level eta in force, within 0.1 %;
+  stamped like ``scour_depth_stamped``, in the model frame; it follows a new level;
 - ``piping_safety_factor`` (std_msgs/Float64): the cap, 100, with no seepage;
 - ``probe_pressure_<k>`` (sensor_msgs/FluidPressure): a dry probe reads the atmosphere;
 - the diagnostics carry the load's maximum with its time; the bag and the .rrd hold the new
