@@ -42,6 +42,8 @@ TOPICS = {
     '/particles': 'sensor_msgs/msg/PointCloud2',
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
     '/geometry': 'visualization_msgs/msg/MarkerArray',
+    '/piping_safety_factor': 'std_msgs/msg/Float64',
+    '/seawall_load': 'geometry_msgs/msg/WrenchStamped',
 }
 
 

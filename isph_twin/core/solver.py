@@ -183,6 +183,10 @@ class ISPH:
         # rows leave a gap of up to a spacing under its cap): their water and feed particles
         # always get an unknown pressure
         self.no_surface = []
+        # constant-head reservoirs (x0, x1, z0, z1, head [m]): the feed particles (kind INLET,
+        # fixed in place unless an inlet moves them) in the box are Dirichlet rows of the PPE at
+        # the hydrostatic pressure of the head h, P = rho0 |g_z| (h - z)
+        self.reservoirs = []
         self.bed_guarded = 0
         self.px = float(period_x)
         self.x0 = float(x0)
@@ -501,14 +505,26 @@ class ISPH:
         """Dirichlet values of the free-surface rows: 0 at the particle centres, or with
         ``solver.surface_offset`` the hydrostatic pressure half a spacing below an upward-facing
         surface (:func:`sph.surface_pressure`), because the water surface lies dx/2 beyond the
-        outermost particle centres."""
+        outermost particle centres; and the feed rows of the :attr:`reservoirs` (made Dirichlet
+        here) at their heads' pressure."""
         if not self.surface_offset:
-            return self._pdir_zero
-        st = self.state
-        sph.surface_pressure(st.pos, st.kind, st.mass, self._start, self._nbr, self.status,
-                             self.h, self.px, self.rho0, abs(self.gz), self.dx, self.gradc,
-                             self.pdir, self.pz)
-        return self.pdir
+            pdir = self._pdir_zero
+        else:
+            st = self.state
+            sph.surface_pressure(st.pos, st.kind, st.mass, self._start, self._nbr, self.status,
+                                 self.h, self.px, self.rho0, abs(self.gz), self.dx, self.gradc,
+                                 self.pdir, self.pz)
+            pdir = self.pdir
+        if self.reservoirs:
+            st = self.state
+            pdir = pdir.copy()
+            feed = st.kind == sph.INLET
+            for x0, x1, z0, z1, head in self.reservoirs:
+                idx = np.nonzero(feed & (st.pos[:, 0] > x0) & (st.pos[:, 0] < x1)
+                                 & (st.pos[:, 1] > z0) & (st.pos[:, 1] < z1))[0]
+                self.status[idx] = sph.DIRICHLET
+                pdir[idx] = self.rho0 * abs(self.gz) * (head - st.pos[idx, 1])
+        return pdir
 
     def _check(self, res):
         st = self.state
