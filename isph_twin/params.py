@@ -228,7 +228,8 @@ PARAMS = {p.name: p for p in [
        'Let a surface grain go when the seepage leaving the bed there exceeds the critical '
        'hydraulic gradient i_c = (rho_sp/rho0 - 1)(1 - eps) (Terzaghi; heave and piping, the '
        'tunnel erosion under a pipeline); the upward gradient of the head P/(rho0 g) + z of the '
-       'pore water over the two sand sites below the grain, averaged over sand.piping_time.'),
+       'pore water between the sand sites 1 and 3 below the grain, averaged over '
+       'sand.piping_time.'),
     _p('sand.piping_time', 's', 0.1,
        'Averaging time of the exit gradient for the piping criterion: the seepage acts through '
        'its mean, not the step-to-step pressure noise of the projection (in the pipeline case '

@@ -4,10 +4,12 @@ Rerun.
 
 A structure is a set of straight faces, each with the outward normal n that points into the
 water beside it. A face is either **modelled**: its pressure comes from the particles
-(:func:`isph_twin.core.probes.probe_pressure`, probes every ``spacing`` along it), or
-**hydrostatic**: its pressure is rho0 g (eta - z) below a water level eta given as input
-(0 above it), for a side the particles do not model. The pressure p on a face element of
-length ds pushes the structure with dF = -p n ds. Per metre of structure (plane flow):
+(:func:`isph_twin.core.probes.probe_pressure`, probes every ``spacing`` along it; source
+'particles' for a face in the water, 'pore' for one on porous ground, a base whose uplift is
+the pore water's pressure), or **hydrostatic**: its pressure is rho0 g (eta - z) below a water
+level eta given as input (0 above it), for a side the particles do not model. The pressure p
+on a face element of length ds pushes the structure with dF = -p n ds. Per metre of structure
+(plane flow):
 
     F = sum -p n ds                                   [N/m]
     M = sum p ds ((x - x_a) n_z - (z - z_a) n_x)       [N m/m]
@@ -49,7 +51,9 @@ LOAD_KEYS = tuple(LOAD_UNITS)
 @dataclass
 class Face:
     """A straight face from ``start`` to ``end`` (x, z) [m] with its outward ``normal`` (into
-    the water); ``source`` 'particles' (modelled) or 'hydrostatic' (from the input level)."""
+    the water); ``source`` 'particles' (modelled: the water's pressure), 'pore' (modelled: the
+    water's and the pore water's of the sand and rock) or 'hydrostatic' (from the input
+    level)."""
 
     name: str
     start: tuple
@@ -77,8 +81,8 @@ def face_pressure(model, face, spacing, level=None):
         if level is None:
             raise ValueError(f'face {face.name!r} is hydrostatic: it needs a water level')
         p = hydrostatic_pressure(pts, level, model.rho0, abs(model.gz))
-    elif face.source == 'particles':
-        p = probe_pressure(model, pts)
+    elif face.source in ('particles', 'pore'):
+        p = probe_pressure(model, pts, pore=face.source == 'pore')
     else:
         raise ValueError(f'face {face.name!r}: unknown source {face.source!r}')
     return pts, ds, p

@@ -48,13 +48,18 @@ def parse_points(text):
     return np.array(pts, float).reshape(-1, 2)
 
 
-def probe_pressure(model, points):
+def probe_pressure(model, points, pore=False):
     """Pressure [Pa] at each of ``points`` (P, 2) from the model's water (see the module
-    docstring). Periodic along x where the model is."""
+    docstring); with ``pore``, also from the pore water of the bed sand and rock (their
+    particles carry it: a face on porous ground, the uplift on a base). Periodic along x where
+    the model is."""
     st = model.state
     points = np.asarray(points, float).reshape(-1, 2)
     out = np.zeros(points.shape[0])
-    mob = np.nonzero((st.kind == sph.FLUID) | (st.kind == sph.SUSPENDED))[0]
+    use = (st.kind == sph.FLUID) | (st.kind == sph.SUSPENDED)
+    if pore:
+        use |= (st.kind == sph.SAND) | (st.kind == sph.ROCK)
+    mob = np.nonzero(use)[0]
     if mob.size == 0 or points.shape[0] == 0:
         return out
     pos, p = st.pos[mob], st.p[mob]

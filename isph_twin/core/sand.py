@@ -31,9 +31,10 @@ skeleton does not move. This module changes the bed:
    spacing out along the normal, whose velocity it takes: it is lifted into the flow.
    **Piping** (``sand.piping``): a surface grain also goes, at once, when the seepage leaving
    the bed through it exceeds the critical hydraulic gradient of the sand,
-       i_exit = (h_below - h) / (m dx) >= i_c = (rho_sp/rho_l - 1)(1 - eps),
+       i_exit = (h_3 - h_1) / (2 dx) >= i_c = (rho_sp/rho_l - 1)(1 - eps),
    h = P/(rho_l g) + z the head of the pore water (the model's pressure), taken between the
-   grain and the sand m = 2 sites below it and averaged over ``sand.piping_time`` (the
+   sand 1 and 3 sites below the grain (the grain and 2 or 1 below it in a thinner layer) and
+   averaged over ``sand.piping_time`` (the
    projection's pressure has step-to-step noise; the seepage acts through its mean)
    (Terzaghi's heave criterion, upward seepage):
    the pressure difference across a pipeline on the bed drives seepage under it, and the sand
@@ -543,23 +544,31 @@ class SandBed:
     def _piping(self, idx, ix, iz, site, dt):
         """Mask of the surface grains ``idx`` (at sites ``ix``, ``iz``) whose upward seepage
         gradient reaches i_c (see the module docstring); records the largest gradient. The
-        gradient of the head h = P/(rho0 g) + z is taken between the grain and the sand two
-        sites below it (one where the layer ends there), i = (h_below - h)/(m dx), and
-        averaged over ``sand.piping_time`` at each site (:attr:`exit_gradient`)."""
+        gradient of the head h = P/(rho0 g) + z is taken between the sand one and three sites
+        below the grain, i = (h_3 - h_1)/(2 dx) (between the grain and the sand two or one
+        sites below it where the layer is thinner), and averaged over ``sand.piping_time`` at
+        each site (:attr:`exit_gradient`). The grain itself is left out where it can be: the
+        kernel ties its pressure to the water above it (its head is that of the bed surface,
+        half a spacing up), which made the difference from the grain 16 % high in Terzaghi's
+        column (test/test_terzaghi.py: interior gradient 1.04 i_c, grain-to-two-below 1.16)."""
         st = self.model.state
         i_up = np.zeros(idx.size)
         done = np.zeros(idx.size, bool)
         rg = self.model.rho0 * self.g
-        for m in (2, 1):
-            k = iz - m
-            ok = ~done & (k >= 0)
+        # (upper, lower) sites below the grain: 1 and 3 below where the sand is deep enough,
+        # else the grain itself and 2 or 1 below
+        for lo, hi in ((1, 3), (0, 2), (0, 1)):
+            a, b = iz - lo, iz - hi
+            ok = ~done & (b >= 0)
+            upper = np.full(idx.size, -1, np.int64)
             below = np.full(idx.size, -1, np.int64)
-            below[ok] = site[ix[ok], k[ok]]
-            ok &= below >= 0
+            upper[ok] = site[ix[ok], a[ok]]
+            below[ok] = site[ix[ok], b[ok]]
+            ok &= (upper >= 0) & (below >= 0)
             if rg > 0.0:
-                dh = ((st.p[below[ok]] - st.p[idx[ok]]) / rg
-                      + st.pos[below[ok], 1] - st.pos[idx[ok], 1])
-                i_up[ok] = dh / (m * self.dx)
+                dh = ((st.p[below[ok]] - st.p[upper[ok]]) / rg
+                      + st.pos[below[ok], 1] - st.pos[upper[ok], 1])
+                i_up[ok] = dh / ((hi - lo) * self.dx)
             done |= ok
         g = self.exit_gradient[ix, iz]
         g += (i_up - g) * min(1.0, dt / self.piping_time)

@@ -387,6 +387,8 @@ class ISPH:
             if inside.any():
                 self.status[inside] = sph.ACTIVE
                 n_surf -= int(np.count_nonzero(inside))
+        if self.reservoirs:
+            n_surf += self._reservoir_rows()
         n = st.n
         indptr = start + np.arange(n + 1, dtype=np.int32)
         nnz = int(indptr[-1])
@@ -518,13 +520,24 @@ class ISPH:
         if self.reservoirs:
             st = self.state
             pdir = pdir.copy()
-            feed = st.kind == sph.INLET
-            for x0, x1, z0, z1, head in self.reservoirs:
-                idx = np.nonzero(feed & (st.pos[:, 0] > x0) & (st.pos[:, 0] < x1)
-                                 & (st.pos[:, 1] > z0) & (st.pos[:, 1] < z1))[0]
-                self.status[idx] = sph.DIRICHLET
+            for idx, head in self._reservoir_idx:
                 pdir[idx] = self.rho0 * abs(self.gz) * (head - st.pos[idx, 1])
         return pdir
+
+    def _reservoir_rows(self):
+        """Make the feed rows of the :attr:`reservoirs` Dirichlet rows; returns how many
+        rows changed to Dirichlet."""
+        st = self.state
+        feed = st.kind == sph.INLET
+        self._reservoir_idx = []
+        added = 0
+        for x0, x1, z0, z1, head in self.reservoirs:
+            idx = np.nonzero(feed & (st.pos[:, 0] > x0) & (st.pos[:, 0] < x1)
+                             & (st.pos[:, 1] > z0) & (st.pos[:, 1] < z1))[0]
+            added += int(np.count_nonzero(self.status[idx] != sph.DIRICHLET))
+            self.status[idx] = sph.DIRICHLET
+            self._reservoir_idx.append((idx, float(head)))
+        return added
 
     def _check(self, res):
         st = self.state
