@@ -148,3 +148,31 @@ def test_offline_run_writes_the_loads_to_series_summary_mcap_and_rerun(tmp_path)
         assert counts[t] == len(rows), (t, counts)
     rec = read_recording(str(tmp_path / 'r.rrd'))
     assert len(rec['/series/seawall_fx']['sim_time']) == len(rows)
+
+
+def test_rerun_colours_water_and_sand_by_hydraulic_head(tmp_path):
+    """``rerun.color_by = head``: the colour map of P/(rho0 g) + z over the frame's range: still
+    water (uniform head, the lowest here) is one colour, the map's bottom, whatever its depth;
+    a seeping sand column (head falling upward) runs down the map from its bottom, the highest
+    head, the map's top; walls keep their grey."""
+    from isph_twin.io import rerun_view as rv
+    rg = 1000.0 * 9.81
+    z = np.repeat(np.arange(10) * 0.01, 3)
+    x = np.tile([0.0, 0.01, 0.02], 10)
+    pos = np.column_stack([np.concatenate([x, x + 0.1, [0.5]]), np.concatenate([z, z, [0.0]])])
+    head = np.concatenate([np.full(30, 0.2), 0.3 - 0.5 * z, [0.0]])    # water, sand, wall
+    p = rg * (head - pos[:, 1])
+    kind = np.array([0] * 30 + [2] * 30 + [1], np.uint8)
+    path = tmp_path / 'head.rrd'
+    with rv.RerunLogger(path=path, fps=0.0, dx=0.01, color_by='head', rho_g=rg) as lg:
+        lg.log_frame(0.0, 0, {'pos': pos, 'p': p, 'vel': np.zeros_like(pos), 'kind': kind})
+    rec = rv.read_recording(path)
+    col = {k: rec[f'/scene/particles/{k}']['components']['Points2D:colors'][0][:, :3]
+           for k in ('water', 'bed_sand', 'wall')}
+    lo, hi = 0.2, 0.3                       # the range of the frame's water and sand heads
+    assert np.array_equal(col['water'], rv.colormap(np.full(30, lo), hi, lo))
+    assert len({tuple(c) for c in col['water']}) == 1
+    zs = rec['/scene/particles/bed_sand']['components']['Points2D:positions'][0][:, 1]
+    assert np.array_equal(col['bed_sand'], rv.colormap(0.3 - 0.5 * zs, hi, lo))
+    assert tuple(col['bed_sand'][np.argmin(zs)]) == tuple(rv.colormap([hi], hi, lo)[0])
+    assert tuple(col['wall'][0]) == rv.KIND_COLORS[1]
