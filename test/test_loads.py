@@ -173,6 +173,8 @@ def test_rerun_colours_water_and_sand_by_hydraulic_head(tmp_path):
     assert np.array_equal(col['water'], rv.colormap(np.full(30, lo), hi, lo))
     assert len({tuple(c) for c in col['water']}) == 1
     zs = rec['/scene/particles/bed_sand']['components']['Points2D:positions'][0][:, 1]
-    assert np.array_equal(col['bed_sand'], rv.colormap(0.3 - 0.5 * zs, hi, lo))
+    # (the head is float32 in the frame: one step of the 256-entry map either way)
+    want = rv.colormap(0.3 - 0.5 * zs.astype(float), hi, lo).astype(int)
+    assert np.abs(col['bed_sand'].astype(int) - want).max() <= 3
     assert tuple(col['bed_sand'][np.argmin(zs)]) == tuple(rv.colormap([hi], hi, lo)[0])
     assert tuple(col['wall'][0]) == rv.KIND_COLORS[1]
