@@ -11,7 +11,10 @@ probes on the landward face, recording MCAP and Rerun, driven by sea levels belo
 - the diagnostics carry the load's maximum with its time; the bag and the .rrd hold the new
   topics and series;
 - bad probe points and out-of-range load parameters stop the node at start-up (exit 2) with
-  the reason.
+  the reason;
+- the worker without DDS (:class:`isph_twin.ros.driver.Runner`): publish_loads gets the
+  twin's observed load at node.load_rate (0 switches it off), the diagnostics its maximum, a
+  reset clears the maxima.
 """
 
 import signal
@@ -53,6 +56,67 @@ def test_bad_load_parameters_exit_2_with_the_reason(tmp_path, arg, reason):
     proc.stop()
     assert code == 2 and reason in out, out
     assert 'Traceback' not in out
+
+
+class _Sink:
+    def __init__(self):
+        self.loads = []
+
+    def publish_scour(self, stamp, sc):
+        pass
+
+    def publish_bed_profile(self, stamp, prof):
+        pass
+
+    def publish_particles(self, stamp, parts):
+        pass
+
+    def publish_loads(self, stamp, obs):
+        self.loads.append((stamp, obs))
+
+
+class _Log:
+    def info(self, msg):
+        pass
+
+    warning = error = info
+
+
+def test_runner_publishes_the_load_and_keeps_its_maximum():
+    from isph_twin import params
+    from isph_twin.ros import driver
+    from isph_twin.twin.twin import Twin
+    cfg = params.defaults()
+    cfg.update({k: v for k, v in SEAWALL.items() if not k.startswith(('node.', 'rerun.'))})
+    tw = Twin(cfg)
+    settings = driver.node_settings(params.defaults())
+    settings.update({'node.load_rate': 1000.0, 'node.pacing': 'free'})
+    clock = [1_000_000_000]
+    sink = _Sink()
+    r = driver.Runner(tw, settings, lambda: clock[0], sink, _Log(),
+                      monotonic=lambda: clock[0] * 1e-9)
+    r.start_outputs()
+    stamp, obs = sink.loads[-1]
+    assert obs['seawall_fx'] == pytest.approx(RHO_G * 0.15 ** 2 / 2, rel=1e-3)
+    assert set(obs) >= {'seawall_moment', 'exit_gradient', 'piping_safety_factor', 'probe_0',
+                        'probe_1'}
+    for level in (0.18, 0.16):
+        r.offer('water_level', clock[0], (level,), clock[0])
+        clock[0] += 100_000_000
+        r.iterate()
+        r.iterate()
+    assert sink.loads[-1][1]['seawall_fx'] == pytest.approx(RHO_G * 0.16 ** 2 / 2, rel=1e-3)
+    _, _, values = r.report()
+    assert values['seawall_fx_max'] == pytest.approx(RHO_G * 0.18 ** 2 / 2, rel=1e-3)
+    assert values['piping_safety_factor_min'] == 100.0 and values['probe_1'] == 0.0
+    n = len(sink.loads)
+    r.settings['node.load_rate'] = 0.0              # off: nothing more
+    clock[0] += 100_000_000
+    r.iterate()
+    assert len(sink.loads) == n
+    r.request('reset')
+    r.iterate()
+    assert r.report()[2]['seawall_fx_max'] == pytest.approx(RHO_G * 0.15 ** 2 / 2, rel=1e-3)
 
 
 @pytest.fixture(scope='module')
