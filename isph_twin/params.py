@@ -224,6 +224,15 @@ PARAMS = {p.name: p for p in [
        'Closest approach of a water particle to a bed grain, over dx (the skeleton is '
        'impenetrable to particles; water still seeps through the bed as Darcy flow).',
        0.0, 1.0),
+    _p('sand.reference_height', 'm', 0.005,
+       'Height above the bed surface at which the criterion u_bc holds. The near-bed velocity '
+       'is sampled about dx/2 above the bed (its kernel-weighted height z_s) and carried to '
+       'this height by the log law of a rough bed, u(z_ref) = u(z_s) ln(z_ref/z0)/ln(z_s/z0), '
+       'z0 = 2.5 d/30 (Nikuradse), so the criterion does not change with dx. 5 mm is where the '
+       'seed (dx = 1 cm) took it, the first water particle above a bed grain; there the '
+       'log-law velocity of a bed at the Shields threshold (Soulsby 1997) is 0.13 m/s for the '
+       'reference sand (u_bc 0.14 m/s). 0 compares the sampled velocity as it is '
+       '(dx-dependent).', 0.0, 1.0),
     _p('sand.piping', '-', True,
        'Let a surface grain go when the seepage leaving the bed there exceeds the critical '
        'hydraulic gradient i_c = (rho_sp/rho0 - 1)(1 - eps) (Terzaghi; heave and piping, the '

@@ -28,16 +28,17 @@ def _cfg(**over):
     return c
 
 
-def _build(heights, water_top=0.3, vel=(0.0, 0.0), extra=None, cfg=None):
+def _build(heights, water_top=0.3, vel=(0.0, 0.0), extra=None, cfg=None, dx=DX):
     """Sand columns of the given heights (in grains) on [0, NCOL dx), water above up to
-    water_top, the given uniform water velocity; ``extra`` = (positions, kind) added."""
-    cfg = cfg or _cfg()
+    water_top, the given uniform water velocity (or ``vel(z)``, a function of the height of a
+    particle above the bed surface); ``extra`` = (positions, kind) added."""
+    cfg = cfg or _cfg(**{'solver.dx': dx})
     heights = np.asarray(heights, int)
-    sand = np.array([[(i + 0.5) * DX, (k + 0.5) * DX]
+    sand = np.array([[(i + 0.5) * dx, (k + 0.5) * dx]
                      for i, hgt in enumerate(heights) for k in range(hgt)])
-    water = geo.block(0.0, len(heights) * DX, 0.0, water_top, DX)
-    ix = np.floor(water[:, 0] / DX).astype(int)
-    water = water[water[:, 1] > heights[ix] * DX]
+    water = geo.block(0.0, len(heights) * dx, 0.0, water_top, dx)
+    ix = np.floor(water[:, 0] / dx).astype(int)
+    water = water[water[:, 1] > heights[ix] * dx]
     pos = [water, sand]
     kind = [np.full(len(water), sph.FLUID), np.full(len(sand), sph.SAND)]
     if extra is not None:
@@ -46,11 +47,15 @@ def _build(heights, water_top=0.3, vel=(0.0, 0.0), extra=None, cfg=None):
     pos = np.concatenate(pos)
     kind = np.concatenate(kind).astype(np.int8)
     v = np.zeros_like(pos)
-    v[kind == sph.FLUID] = vel
-    st = State(pos, v, kind, np.full(len(pos), 1000.0 * DX * DX))
+    if callable(vel):
+        iw = np.floor(water[:, 0] / dx).astype(int)
+        v[:len(water), 0] = vel(water[:, 1] - heights[iw] * dx)
+    else:
+        v[kind == sph.FLUID] = vel
+    st = State(pos, v, kind, np.full(len(pos), 1000.0 * dx * dx))
     mcfg = params.model_config(cfg)
     model = ISPH(st, mcfg)
-    bed = SandBed(model, mcfg, 0.0, 0.0, len(heights), int(round(water_top / DX)) + 2)
+    bed = SandBed(model, mcfg, 0.0, 0.0, len(heights), int(round(water_top / dx)) + 2)
     _neighbours(model)
     return model, bed
 
@@ -80,6 +85,34 @@ def test_flat_bed_threshold_is_seed_u_bc():
     # entrained: lifted into the flow with the water's velocity
     assert np.all(st.pos[sus, 1] > 10 * DX)
     assert np.allclose(st.vel[sus, 0], 1.02 * u_bc)
+
+
+@pytest.mark.parametrize('ref', [0.005, 0.0])
+def test_threshold_holds_at_a_height_not_at_a_spacing(ref):
+    """A rough-bed log-law stream u(z) = (u*/kappa) ln(z/z0), z0 = 2.5 d/30, over a flat bed
+    at dx = 1 and 2 cm: with the criterion held at 5 mm above the bed
+    (``sand.reference_height``), a stream whose u(5 mm) is 4 % under u_bc moves no grain and
+    one 4 % over it moves the top layer, at both spacings. Without it (0: the sampled
+    velocity as it is), the coarse bed samples the stream 1 cm up, 16 % faster, and already
+    moves grains at 4 % under (the dx-dependence the reference height removes)."""
+    z0 = 2.5 * 0.84e-3 / 30.0
+    u_bc = critical_velocity(0.0)
+    result = {}
+    for dx in (0.01, 0.02):
+        for f in (0.96, 1.04):
+            def vel(z, f=f):
+                return f * u_bc * np.log(np.maximum(z, 2 * z0) / z0) / math.log(0.005 / z0)
+            cfg = _cfg(**INSTANT, **{'solver.dx': dx, 'sand.reference_height': ref})
+            n = int(round(0.4 / dx))
+            model, bed = _build([int(round(0.1 / dx))] * n, water_top=0.4, vel=vel, cfg=cfg,
+                                dx=dx)
+            result[dx, f] = bed.update(1e-3)['detached'], n
+    if ref > 0.0:
+        for dx in (0.01, 0.02):
+            assert result[dx, 0.96][0] == 0, result
+            assert result[dx, 1.04][0] >= result[dx, 1.04][1] - 6, result
+    else:
+        assert result[0.02, 0.96][0] >= result[0.02, 0.96][1] - 6, result
 
 
 def _slope_heights():

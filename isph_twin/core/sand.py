@@ -15,8 +15,12 @@ skeleton does not move. This module changes the bed:
 3. **Velocity next to the bed.** For each surface grain i, the Shepard average of the velocity
    of the water (and suspended-sand) particles within the kernel support that lie on the water
    side of the bed tangent, u_i = sum_j W_ij u_j / sum_j W_ij over n . (r_j - r_i) > 0. Its
-   weight is centred 1 to 1.5 dx above the grain centre, i.e. half a spacing to one spacing
-   above the bed surface. The tangential component is u_t = u_i . t, t = (n_z, -n_x).
+   weight lies about one spacing above the grain centre (measured per grain: the same
+   average of the neighbours' distance along n), i.e. z_s ~ dx/2 above the bed surface. The
+   tangential component is u_t = u_i . t, t = (n_z, -n_x). The criterion holds at a fixed
+   height z_ref above the bed (``sand.reference_height``), not at one that changes with dx:
+   u_bc is carried to z_s by the log law of a rough bed, u(z) ~ ln(z / z0), z0 = k_s / 30,
+   k_s = 2.5 d (Nikuradse), i.e. u_t is compared with u_bc ln(z_s/z0) / ln(z_ref/z0).
 4. **Detachment** (seed equation 3): the grain can move when |u_t| > u_bc(theta_eff), where
    theta_eff = theta when u_t points down the slope (gravity helps) and -theta when it points
    up the slope (gravity resists: mu_f cos(theta) + sin(theta)). Below u_bc nothing moves.
@@ -77,13 +81,16 @@ from .statedict import scalar_vars
 # a suspended grain whose water neighbours weigh less than this fraction of a full kernel
 # neighbourhood is out of the water (a flat free surface gives about 0.45)
 AIR_FRACTION = 0.2
+# Nikuradse's equivalent sand roughness of a flat bed of grains, in grain diameters (k_s = 2.5 d)
+ROUGHNESS_GRAINS = 2.5
 
 
 @nb.njit(cache=True)
-def sample_velocity(idx, nrm, pos, vel, kind, start, nbr, h, out, wsum):
+def sample_velocity(idx, nrm, pos, vel, kind, start, nbr, h, out, wsum, height):
     """Shepard average of the mobile neighbours' velocity on the water side of each particle
     in ``idx`` (normal ``nrm[k]`` pointing out of the bed); ``wsum`` gets the weight sum
-    (0: no water next to the grain)."""
+    (0: no water next to the grain) and ``height`` the same average of the neighbours'
+    distance along the normal from the grain's centre (where the sample lies)."""
     for k in range(idx.shape[0]):
         i = idx[k]
         nx = nrm[k, 0]
@@ -91,6 +98,7 @@ def sample_velocity(idx, nrm, pos, vel, kind, start, nbr, h, out, wsum):
         sx = 0.0
         sz = 0.0
         sw = 0.0
+        sn = 0.0
         for s in range(start[i], start[i + 1]):
             j = nbr[s]
             kj = kind[j]
@@ -98,18 +106,22 @@ def sample_velocity(idx, nrm, pos, vel, kind, start, nbr, h, out, wsum):
                 continue
             dx = pos[j, 0] - pos[i, 0]
             dz = pos[j, 1] - pos[i, 1]
-            if dx * nx + dz * nz <= 0.0:
+            dn = dx * nx + dz * nz
+            if dn <= 0.0:
                 continue
             w = w_c2(math.sqrt(dx * dx + dz * dz), h)
             sx += w * vel[j, 0]
             sz += w * vel[j, 1]
             sw += w
+            sn += w * dn
         if sw > 0.0:
             out[k, 0] = sx / sw
             out[k, 1] = sz / sw
+            height[k] = sn / sw
         else:
             out[k, 0] = 0.0
             out[k, 1] = 0.0
+            height[k] = 0.0
         wsum[k] = sw
 
 
@@ -288,6 +300,10 @@ class SandBed:
                                cfg.solver.gravity)
         self.ws = ws
         self.u_bc_flat = critical_velocity(0.0, **self.crit)
+        # the log law that carries the sampled near-bed velocity to the criterion's height:
+        # roughness length z0 = k_s / 30 of Nikuradse's grain roughness k_s = 2.5 d
+        self.z_ref = float(cfg.sand.reference_height)
+        self.z_rough = ROUGHNESS_GRAINS * cfg.sand.grain_diameter / 30.0
         self.tan_repose = math.tan(float(cfg.sand.repose_angle))
         self.instant = cfg.sand.pickup == 'instant'
         d, rs, rl = cfg.sand.grain_diameter, cfg.sand.grain_density, cfg.solver.rho0
@@ -415,13 +431,27 @@ class SandBed:
         theta = np.arctan2(np.abs(nx), nz)
         return np.column_stack([nx, nz]), theta
 
-    def _threshold(self, nrm, theta, u):
-        """u_bc for the flow u along the bed: theta when it runs down the slope, -theta up."""
+    def log_factor(self, z):
+        """u(z_ref) / u(z) in the log law of a rough bed, u ~ ln(z / z0): what the velocity
+        sampled at a height ``z`` above the bed surface is at the criterion's reference height
+        (1 where ``sand.reference_height`` is 0). Heights under 2 z0 count as 2 z0."""
+        if self.z_ref <= 0.0:
+            return np.ones_like(np.asarray(z, float))
+        zz = np.maximum(np.asarray(z, float), 2.0 * self.z_rough)
+        return math.log(self.z_ref / self.z_rough) / np.log(zz / self.z_rough)
+
+    def _threshold(self, nrm, theta, u, z=None):
+        """(|u_t|, u_bc) for the flow u along the bed, u_bc with theta when u runs down the
+        slope, -theta up. u is taken at the height ``z`` above the bed surface (default: the
+        centre of a grain on it, dx/2); u_bc, which holds at the reference height, is carried
+        to that height by the log law (:meth:`log_factor`)."""
         tx, tz = nrm[:, 1], -nrm[:, 0]
         down = np.where(tz <= 0.0, 1.0, -1.0)               # t or -t points downhill
         ut = u[:, 0] * tx + u[:, 1] * tz
         th = np.where(ut * down >= 0.0, theta, -theta)
-        return np.abs(ut), critical_velocity(th, **self.crit)
+        if z is None:
+            z = np.full(ut.shape, 0.5 * self.dx)
+        return np.abs(ut), critical_velocity(th, **self.crit) / self.log_factor(z)
 
     # ------------------------------------------------------------------ one update
     def update(self, dt):
@@ -508,8 +538,10 @@ class SandBed:
         idx = site[ix, iz]
         u = np.zeros((idx.size, 2))
         wsum = np.zeros(idx.size)
-        sample_velocity(idx, nrm, st.pos, st.vel, st.kind, start, nbr, self.h, u, wsum)
-        ut, ubc = self._threshold(nrm, theta, u)
+        zs = np.zeros(idx.size)
+        sample_velocity(idx, nrm, st.pos, st.vel, st.kind, start, nbr, self.h, u, wsum, zs)
+        # the sample's height above the bed surface (half a spacing above the grain's centre)
+        ut, ubc = self._threshold(nrm, theta, u, zs - 0.5 * self.dx)
         wet = wsum > 0.0
         if wet.any():
             r = float(np.max(ut[wet] / np.maximum(ubc[wet], 1e-12)))
