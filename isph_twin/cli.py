@@ -281,7 +281,10 @@ def _print_summary(s, out_dir):
     if 'scour' in s:
         sc = s['scour']
         least = 'at least ' if sc.get('bottom_reached') else ''
-        print(f'  scour: max depth {least}{_g(sc["max_depth"])} m at x = {_g(sc["x_at_max"])} m'
+        err = sc.get('resolution_error')
+        err = (f' +- {_g(err)} m (resolution)' if err else ' (resolution error not estimated)')
+        print(f'  scour: max depth {least}{_g(sc["max_depth"])} m{err} at x = '
+              f'{_g(sc["x_at_max"])} m'
               f'{" (the hole reached the bottom of the sand layer)" if least else ""}, '
               f'ridge {_g(sc["max_ridge"])} m, idle {_g(sc["idle_time"])} s of simulated time')
     if 'forcing' in s:

@@ -233,6 +233,11 @@ PARAMS = {p.name: p for p in [
        'log-law velocity of a bed at the Shields threshold (Soulsby 1997) is 0.13 m/s for the '
        'reference sand (u_bc 0.14 m/s). 0 compares the sampled velocity as it is '
        '(dx-dependent).', 0.0, 1.0),
+    _p('sand.resolution_error', 'm', 0.0,
+       'Estimated resolution error of the maximum scour depth at this configuration (from a '
+       'study at three spacings, README "Converged answers"); reported with the depth in '
+       'summary.json, the CLI and the node diagnostics. 0: not estimated (reported as such).',
+       0.0, 100.0),
     _p('sand.piping', '-', True,
        'Let a surface grain go when the seepage leaving the bed there exceeds the critical '
        'hydraulic gradient i_c = (rho_sp/rho0 - 1)(1 - eps) (Terzaghi; heave and piping, the '

@@ -271,6 +271,23 @@ def test_runner_waits_for_the_driving_input_then_follows_it(twin):
     assert stamp == T0 + 5 * S + round(r.sim_t * S)
 
 
+def test_diagnostics_give_the_depth_with_its_resolution_error(twin):
+    """The diagnostics report the maximum depth with whether it is a lower bound and the
+    configuration's resolution error (or 'not estimated')."""
+    clock = Clock(T0)
+    r, log, sink = _runner(twin, clock, **{'node.pacing': 'free'})
+    r.start_outputs()
+    values = r.report()[2]
+    assert values['max_scour_depth_resolution_error'] == 'not estimated'
+    assert values['max_scour_depth_is_lower_bound'] is False
+    twin.case.bed.resolution_error = 0.02
+    try:
+        r.start_outputs()
+        assert r.report()[2]['max_scour_depth_resolution_error'] == 0.02
+    finally:
+        twin.case.bed.resolution_error = None
+
+
 def test_runner_realtime_pacing_stops_at_the_input_clock(twin):
     clock = Clock(T0)
     r, log, sink = _runner(twin, clock, **{'node.pacing': 'realtime'})

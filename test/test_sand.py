@@ -414,3 +414,12 @@ def test_update_refuses_a_stale_neighbour_list():
     model.remove_particles((model.state.kind == sph.FLUID) & (model.state.pos[:, 1] > 0.25))
     with pytest.raises(RuntimeError, match='stale'):
         bed.update(1e-3)
+
+
+def test_scour_carries_the_configured_resolution_error():
+    """The depth is reported with the configuration's resolution error (README, "Converged
+    answers"), or as not estimated (None) where the configuration has none."""
+    _, bed = _build([10] * NCOL)
+    assert bed.scour()['resolution_error'] is None
+    _, bed = _build([10] * NCOL, cfg=_cfg(**{'sand.resolution_error': 0.4}))
+    assert bed.scour()['resolution_error'] == 0.4

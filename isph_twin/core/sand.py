@@ -304,6 +304,8 @@ class SandBed:
         # roughness length z0 = k_s / 30 of Nikuradse's grain roughness k_s = 2.5 d
         self.z_ref = float(cfg.sand.reference_height)
         self.z_rough = ROUGHNESS_GRAINS * cfg.sand.grain_diameter / 30.0
+        # the configuration's estimated resolution error of the maximum depth (None: unknown)
+        self.resolution_error = float(cfg.sand.resolution_error) or None
         self.tan_repose = math.tan(float(cfg.sand.repose_angle))
         self.instant = cfg.sand.pickup == 'instant'
         d, rs, rl = cfg.sand.grain_diameter, cfg.sand.grain_density, cfg.solver.rho0
@@ -740,14 +742,17 @@ class SandBed:
     def scour(self):
         """Maximum scour depth (initial minus current bed) [m] and its x; ridge height; and
         ``bottom_reached``: a column that held sand is empty to the bottom of the layer, so
-        the maximum depth is only a lower bound (the hole would go deeper in a deeper layer).
+        the maximum depth is only a lower bound (the hole would go deeper in a deeper layer);
+        ``resolution_error``: the configuration's estimated resolution error of the depth
+        [m] (``sand.resolution_error``; None where not estimated).
         """
         x, zb, zb0 = self.profile()
         depth = zb0 - zb
         k = int(np.argmax(depth))
         return dict(max_depth=float(depth[k]), x_at_max=float(x[k]),
                     max_ridge=float(max(0.0, -depth.min())),
-                    bottom_reached=bool(np.any((zb <= self.z0) & (self.h0 > 0))))
+                    bottom_reached=bool(np.any((zb <= self.z0) & (self.h0 > 0))),
+                    resolution_error=self.resolution_error)
 
     def n_total(self):
         """Grains in the model (bed + suspended) + exported."""

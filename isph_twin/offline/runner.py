@@ -496,6 +496,7 @@ def scour_summary(case):
             'bottom_reached': sc['bottom_reached'],
             'max_depth_meaning': ('at least (the hole reached the bottom of the sand layer)'
                                   if sc['bottom_reached'] else 'the depth of the hole'),
+            'resolution_error': sc['resolution_error'],
             'max_ridge': sc['max_ridge'], 'width_at_half_depth': width,
             'sand_initial': n0, 'sand_now': n, 'sand_mass_error': (n - n0) / n0,
             'suspended': case.bed.n_suspended(), 'exported': case.bed.exported,

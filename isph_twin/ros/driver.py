@@ -183,6 +183,7 @@ class Runner:
         self.n_particles = len(twin.particles()['kind'])
         self.max_depth = float('nan')
         self.bottom_reached = False
+        self.depth_error = None
         self.checks = self._new_checks()
         # the newest observed scalars and the extremes of the load outputs since the start
         self.obs = {}
@@ -319,6 +320,8 @@ class Runner:
             ('ppe_residual', self.ppe_residual),
             ('max_scour_depth', self.max_depth),
             ('max_scour_depth_is_lower_bound', self.bottom_reached),
+            ('max_scour_depth_resolution_error',
+             'not estimated' if self.depth_error is None else self.depth_error),
             ('forcing', _values_text(self.forcing)),
             ('rejected_inputs', rejected),
             ('rejected_by', ' '.join(f'{k}={v}' for k, v in sorted(by.items()))),
@@ -633,6 +636,7 @@ class Runner:
             sc = self.tw.scour()
             self.max_depth = float(sc['max_depth'])
             self.bottom_reached = bool(sc.get('bottom_reached', False))
+            self.depth_error = sc.get('resolution_error')
             if self.steps and obs:
                 self._warn_checks(self.checks.check_row(obs, self.sim_t))
             self._sink.publish_scour(stamp, sc)
