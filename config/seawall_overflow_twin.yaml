@@ -20,6 +20,11 @@ isph_twin:
       dt: 0.0
       dt_max: 0.02
       cfl: 0.3              # (0.2 elsewhere; see README, "Twin configurations")
+    sand:
+      # [m] of the maximum scour depth at dx = 0.3 m: 3.0 / 2.8 / 2.7 m at dx = 0.3 / 0.2 /
+      # 0.15 m on the Kamaishi window, first-order extrapolation 2.4 m (README, "Converged
+      # answers")
+      resolution_error: 0.6
     seawall:
       forcing: water_level
       crest_height: 6.0
