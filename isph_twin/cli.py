@@ -193,7 +193,7 @@ def _run_forcing(args, cfg):
                         f'{cfg["case"]!r} takes no input')
     try:
         forcing, end = forcing_from_bag(args.bag, kind, start=args.bag_start,
-                                        warn=_warn_line)
+                                        warn=_warn_line, factor=cfg['forcing.factor'])
     except BagError as e:
         raise UserError(str(e)) from None
     except ValueError as e:
@@ -210,7 +210,9 @@ def _run_forcing(args, cfg):
     if d.get('topic'):
         print(f'{PROG}: forcing {kind} from {d["topic"]} of {args.bag}: {d["samples"]} samples, '
               f'model t = 0 at {args.bag_start:g} s after the first sample'
-              + (f'; scale {d["scale"]}' if d.get('scale') else ''), file=sys.stderr)
+              + (f'; scale {d["scale"]}' if d.get('scale') else '')
+              + (f'; values x {d["factor"]:g} (forcing.factor)' if d['factor'] != 1.0 else ''),
+              file=sys.stderr)
     return forcing
 
 

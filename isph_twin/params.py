@@ -193,6 +193,13 @@ PARAMS = {p.name: p for p in [
        'the state cannot change any more (no scour, settled water); the model then skips steps '
        'and lets time jump ahead (0 never idles).', 0.0, 10.0),
     _p('idle_interval', 's', 0.1, 'Simulated time one idle step skips.', 1.0e-4, 100.0),
+    # --- scour cases: the driving input
+    _p('forcing.factor', '-', 1.0,
+       'Factor on the recorded or streamed driving input (a bag read by isph-twin run, the '
+       '/water_level or /inflow of the node): the water level above the model datum or the '
+       'inflow velocity is multiplied by it before it drives the case; ensembles use it for the '
+       'uncertainty of the transfer of a bag (e.g. -30 %/+50 % on the Kamaishi level). The '
+       'constant input of the configuration is not scaled.', 0.01, 100.0),
     # --- sand bed and scour criterion (seed equation 3; NOTES-science)
     _p('sand.grain_diameter', 'm', 0.84e-3, 'Grain diameter d (seed: 0.084 cm).', 1.0e-5, 0.1),
     _p('sand.grain_density', 'kg/m^3', 1600.0,

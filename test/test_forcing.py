@@ -33,8 +33,8 @@ def test_record_drops_non_finite_interpolates_holds_and_describes():
     assert f.value_at(-1.0) == 1.0 and f.value_at(0.25) == pytest.approx(1.25)
     assert f.value_at(7.0) == 2.0
     d = f.describe()
-    assert d == {'kind': 'water_level', 'samples': 2, 't_first': 0.0, 't_last': 1.0,
-                 'dropped_non_finite': 2, 'source': 'bag', 'topic': '/wl'}
+    assert d == {'kind': 'water_level', 'samples': 2, 'factor': 1.0, 't_first': 0.0,
+                 't_last': 1.0, 'dropped_non_finite': 2, 'source': 'bag', 'topic': '/wl'}
     inflow = ForcingSeries.from_record('inflow', [0.0, 2.0], [[0, 0, -1], [0, 0, -3]])
     assert inflow.value_at(1.0) == pytest.approx((0.0, 0.0, -2.0))
     with pytest.raises(ValueError, match='backwards'):
@@ -95,3 +95,20 @@ def test_check_input_refuses_with_a_reason(kind, values, match):
 def test_check_input_returns_floats():
     assert check_input('inflow', (0, 0, -1)) == (0.0, 0.0, -1.0)
     assert check_input('water_level', (np.float64(-99.0),)) == (-99.0,)
+
+
+def test_factor_scales_every_value_read_and_keeps_the_samples():
+    """forcing.factor: the level (or inflow) that drives the case is the sample times the
+    factor, interpolated or held; the samples as recorded stay (newest, describe)."""
+    f = ForcingSeries.from_record('water_level', [0.0, 2.0], [6.0, 8.0], factor=1.5)
+    assert f.value_at(1.0) == pytest.approx(10.5) and f.value_at(5.0) == pytest.approx(12.0)
+    assert f.newest[1] == (8.0,) and f.describe()['factor'] == 1.5
+    case = _Case('water_level')
+    f.apply(case, -1.0)
+    assert case.set == [('water_level', pytest.approx(9.0))]
+    live = ForcingSeries('inflow', maxlen=4, factor=0.5)
+    live.add(0, (0.0, 0.0, -2.0))
+    assert live.at(0) == pytest.approx((0.0, 0.0, -1.0))
+    for bad in (0.0, -1.0, float('nan')):
+        with pytest.raises(ValueError, match='factor'):
+            ForcingSeries('water_level', factor=bad)

@@ -51,9 +51,10 @@ def _bag_description(bag, kind, start, t0_ns, metadata):
     }
 
 
-def forcing_from_bag(path, kind, start=0.0, warn=None):
+def forcing_from_bag(path, kind, start=0.0, warn=None, factor=1.0):
     """(forcing, end): the ``kind`` samples of bag ``path`` shifted so that model time 0 is
-    ``start`` seconds after the bag's first forcing sample, and ``end``, the model time where
+    ``start`` seconds after the bag's first forcing sample, their values times ``factor`` (the
+    parameter ``forcing.factor``) when they drive the case, and ``end``, the model time where
     the record of that topic ends (None when the bag lacks it: the forcing is then a
     :class:`isph_twin.twin.forcing.ForcingSeries` without samples, which changes nothing,
     and ``warn`` is called with the reason).
@@ -84,7 +85,7 @@ def forcing_from_bag(path, kind, start=0.0, warn=None):
         if warn is not None:
             warn(msg)
         info['warning'] = msg
-        return ForcingSeries(kind, source=info['bag'], info=info), None
+        return ForcingSeries(kind, source=info['bag'], info=info, factor=factor), None
     end = float(t[-1]) - start
     if end <= 0.0:
         raise ValueError(f'--bag-start {start:g} s is at or past the end of {TOPIC_OF[kind]} in '
@@ -95,4 +96,4 @@ def forcing_from_bag(path, kind, start=0.0, warn=None):
     info['record_end'] = float(t[-1])
     info['frame_ids'] = sorted(f.frame_ids)
     return ForcingSeries.from_record(kind, t[lo:] - start, v[lo:], source=info['bag'],
-                                     info=info), end
+                                     info=info, factor=factor), end

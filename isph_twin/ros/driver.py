@@ -163,7 +163,9 @@ class Runner:
         backlog = int(settings['node.forcing_backlog'])
         self._inbox = collections.deque(maxlen=backlog)
         self._commands = collections.deque()
-        self.series = ForcingSeries(self.kind, maxlen=backlog)
+        # forcing.factor scales the streamed input as it scales a bag's in isph-twin run
+        self.series = ForcingSeries(self.kind, maxlen=backlog,
+                                    factor=twin.cfg['forcing.factor'])
         # state: written by the worker (rejections also by the executor), read by report()
         self.state = 'waiting'
         self.error = ''

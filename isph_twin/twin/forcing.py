@@ -4,7 +4,9 @@
 A series holds samples (t_ns, value) of a water level (one component [m]) or of an inflow
 velocity (three components [m/s]) on an integer-nanosecond time axis; its value at a time is
 the linear interpolation of the samples around it, the first value before the first sample and
-the newest after the newest. Model time t [s] is ``t0_ns + t`` on that axis. A live series is
+the newest after the newest, times ``factor`` (the parameter ``forcing.factor``: the one place
+where a recorded or streamed input is scaled, e.g. for the uncertainty of a bag's transfer).
+Model time t [s] is ``t0_ns + t`` on that axis. A live series is
 fed sample by sample (:meth:`ForcingSeries.add`, :meth:`ForcingSeries.prune`,
 :meth:`ForcingSeries.restart`); a recorded one is built at once
 (:meth:`ForcingSeries.from_record`). :meth:`ForcingSeries.apply` sets the input of a twin or a
@@ -58,14 +60,20 @@ def check_input(kind, values):
 class ForcingSeries:
     """Samples of one driving input, oldest first; at most ``maxlen`` (older ones are dropped;
     None: no limit). ``t0_ns``: the input time of model time 0. ``source`` and ``info`` are
-    reported by :meth:`describe` (where the samples came from)."""
+    reported by :meth:`describe` (where the samples came from). ``factor``: every value read
+    from the series (:meth:`at`, :meth:`value_at`, :meth:`apply`) is the interpolated sample
+    times this factor; the samples themselves are kept as recorded."""
 
-    def __init__(self, kind, maxlen=None, t0_ns=0, source=None, info=None):
+    def __init__(self, kind, maxlen=None, t0_ns=0, source=None, info=None, factor=1.0):
         if kind not in KINDS:
             raise ValueError(f'forcing kind must be inflow or water_level, not {kind!r}')
         if maxlen is not None and maxlen < 2:
             raise ValueError('ForcingSeries needs room for at least 2 samples')
+        factor = float(factor)
+        if not (math.isfinite(factor) and factor > 0.0):
+            raise ValueError(f'forcing factor must be a finite number > 0, got {factor!r}')
         self.kind = kind
+        self.factor = factor
         self.maxlen = maxlen
         self.t0_ns = int(t0_ns)
         self.source = source
@@ -75,9 +83,9 @@ class ForcingSeries:
         self._v = []
 
     @classmethod
-    def from_record(cls, kind, times, values, source=None, info=None):
+    def from_record(cls, kind, times, values, source=None, info=None, factor=1.0):
         """A series from recorded arrays: ``times`` [s of model time], ``values`` (n,) for a
-        water level or (n, 3) for an inflow. Non-finite samples are left out (counted in
+        water level or (n, 3) for an inflow; ``factor`` as in the class. Non-finite samples are left out (counted in
         ``dropped``); ValueError when none is left, for mismatched sizes or times that go
         backwards."""
         t = np.asarray(times, float)
@@ -91,7 +99,7 @@ class ForcingSeries:
         t, v = t[ok], v[ok]
         if np.any(np.diff(t) < 0.0):
             raise ValueError('forcing times must not go backwards')
-        series = cls(kind, source=source, info=info)
+        series = cls(kind, source=source, info=info, factor=factor)
         series.dropped = int(np.count_nonzero(~ok))
         series._t = [int(round(x * NS_PER_S)) for x in t]
         series._v = [tuple(float(c) for c in row) for row in v]
@@ -120,21 +128,26 @@ class ForcingSeries:
 
     @property
     def newest(self):
-        """(t_ns, value) of the newest sample, or None."""
+        """(t_ns, value) of the newest sample as recorded (no factor), or None."""
         return (self._t[-1], self._v[-1]) if self._t else None
 
     def at(self, t_ns):
-        """The input (a tuple) at ``t_ns`` on the input axis, or None without samples."""
+        """The input (a tuple) at ``t_ns`` on the input axis, times ``factor``, or None
+        without samples."""
         if not self._t:
             return None
         i = bisect.bisect_right(self._t, t_ns)
         if i == 0:
-            return self._v[0]
-        if i == len(self._t):
-            return self._v[-1]
-        ta, tb = self._t[i - 1], self._t[i]
-        w = (t_ns - ta) / (tb - ta)
-        return tuple(a + w * (b - a) for a, b in zip(self._v[i - 1], self._v[i]))
+            v = self._v[0]
+        elif i == len(self._t):
+            v = self._v[-1]
+        else:
+            ta, tb = self._t[i - 1], self._t[i]
+            w = (t_ns - ta) / (tb - ta)
+            v = tuple(a + w * (b - a) for a, b in zip(self._v[i - 1], self._v[i]))
+        if self.factor == 1.0:
+            return v
+        return tuple(self.factor * c for c in v)
 
     def value_at(self, t):
         """The input at model time ``t`` [s]: a float (water level) or a 3-tuple (inflow);
@@ -167,9 +180,9 @@ class ForcingSeries:
         del self._t[:-1], self._v[:-1]
 
     def describe(self):
-        """Kind, sample count, first and last sample [s of model time], dropped samples, source
-        and ``info``."""
-        doc = {'kind': self.kind, 'samples': len(self._t),
+        """Kind, sample count, first and last sample [s of model time], dropped samples, the
+        factor on the values, source and ``info``."""
+        doc = {'kind': self.kind, 'samples': len(self._t), 'factor': self.factor,
                't_first': (self._t[0] - self.t0_ns) / NS_PER_S if self._t else None,
                't_last': (self._t[-1] - self.t0_ns) / NS_PER_S if self._t else None,
                'dropped_non_finite': self.dropped, 'source': self.source}
