@@ -29,6 +29,9 @@ setup(
         'pyyaml',
         'matplotlib',
         'tqdm',
+        # storm ensembles (isph-twin ensemble); dask and distributed share their version
+        'dask>=2024.1',
+        'distributed>=2024.1',
     ],
     zip_safe=True,
     maintainer='isph_twin team',

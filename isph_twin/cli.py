@@ -505,6 +505,91 @@ def cmd_recover(args):
     return EXIT_OK
 
 
+def _band_line(name, st):
+    o = st['outcomes'].get('scour.max_depth') or {}
+    if not o.get('n'):
+        return f'{name}: {st["completed"]} of {st["members"]} members completed'
+    most = st['most_influential'].get('scour.max_depth')
+    rho = next((r['spearman'] for r in st['sensitivity'].get('scour.max_depth', [])
+                if r['perturbation'] == most), None)
+    return (f'{name}: {st["completed"]} of {st["members"]} members completed; max scour depth '
+            f'median {o["median"]:.3g} m, p10-p90 {o["p10"]:.3g}-{o["p90"]:.3g} m, min-max '
+            f'{o["min"]:.3g}-{o["max"]:.3g} m'
+            + (f' ({st["bottom_reached"]} reached the bottom of the sand: at least)'
+               if st['bottom_reached'] else '')
+            + (f'; most influential: {most} (Spearman {rho:+.2f})' if most else ''))
+
+
+def _ensemble_report(doc):
+    for name, st in doc['storms'].items():
+        print(_band_line(name, st))
+        for member, why in st['not_completed'].items():
+            msg = f': {why["message"]}' if why['message'] else ''
+            print(f'  {member}: {why["status"]}{msg}')
+    print(f'  outputs: {os.path.join(doc["dir"], "ensemble.json")}')
+
+
+def cmd_ensemble(args):
+    """isph-twin ensemble: run (or --aggregate, or --bench) a storm ensemble on Dask."""
+    if args.workers is not None and args.workers < 1:
+        raise UserError('--workers must be >= 1')
+    if args.aggregate is not None:
+        if args.spec is not None or args.out is not None or args.scheduler or args.bench:
+            raise UserError('--aggregate DIR takes no SPEC, --out, --scheduler or --bench')
+        from isph_twin.ensemble.aggregate import aggregate
+        from isph_twin.ensemble.aggregate import AggregateError
+        try:
+            doc = aggregate(args.aggregate)
+        except AggregateError as e:
+            raise UserError(str(e)) from None
+        _ensemble_report(doc)
+        return EXIT_OK
+    if args.spec is None or args.out is None:
+        raise UserError('give SPEC.yaml and --out DIR (or --aggregate DIR)')
+    if args.scheduler and args.workers is not None:
+        raise UserError('--workers sizes the local cluster; a --scheduler has its own workers')
+    if args.scheduler and args.bench:
+        raise UserError('--bench times local clusters of 1 and --workers workers; no '
+                        '--scheduler')
+    from isph_twin.ensemble.spec import load_spec
+    from isph_twin.ensemble.spec import SpecError
+    try:
+        spec = load_spec(args.spec)
+    except FileNotFoundError:
+        raise UserError(f'spec file not found: {args.spec}') from None
+    except OSError as e:
+        raise UserError(f'cannot read spec file {args.spec}: {e}') from None
+    except SpecError as e:
+        raise UserError(str(e)) from None
+    from isph_twin.ensemble import engine
+    try:
+        if args.bench:
+            n = args.workers or engine.local_worker_count()
+            doc = engine.bench(spec, args.out, worker_counts=(1, n) if n > 1 else (1,))
+            json.dump(doc, sys.stdout, indent=2)
+            sys.stdout.write('\n')
+            return EXIT_OK
+        print(f'{PROG}: ensemble {args.spec}: {len(spec["samples"]) * len(spec["storms"])} '
+              f'members ({spec["sampling"]}), output {args.out}, '
+              + (f'scheduler {args.scheduler}' if args.scheduler else
+                 f'local cluster of {args.workers or engine.local_worker_count()} workers'),
+              file=sys.stderr, flush=True)
+        res = engine.run_ensemble(spec, args.out, scheduler=args.scheduler,
+                                  workers=args.workers, progress=not args.no_progress)
+    except engine.EnsembleError as e:
+        raise UserError(str(e)) from None
+    print(f'ran {res["ran"]} member(s), {res["skipped"]} already done, on {res["workers"]} '
+          f'worker(s) in {res["wall_s"]:.1f} s')
+    _ensemble_report(res['ensemble'])
+    doc = res['ensemble']
+    if doc['completed'] < doc['members']:
+        print(f'{PROG}: {doc["members"] - doc["completed"]} of {doc["members"]} members did not '
+              'complete (see ensemble.json; run again to retry those without a summary)',
+              file=sys.stderr)
+        return EXIT_DIVERGED
+    return EXIT_OK
+
+
 # ---------------------------------------------------------------------------------- parser
 def build_parser():
     parser = _Parser(prog=PROG, description='Stabilised ISPH digital twin: offline runs, '
@@ -671,6 +756,30 @@ def build_parser():
     p.add_argument('--compression', default='zstd', choices=('zstd', 'lz4', 'none'))
     p.add_argument('--overwrite', action='store_true', help='replace a bag already there')
     p.set_defaults(func=cmd_recover)
+
+    p = sub.add_parser('ensemble', help='run a storm ensemble on Dask and aggregate it',
+                       description='Run every member of SPEC (a case, storms = bag windows, '
+                       'perturbations as a grid or a Latin-hypercube sample; see the README, '
+                       '"Ensembles") as an ordinary offline run in DIR/MEMBER/, on a local Dask '
+                       'cluster (one process per CPU, one numba thread each) or on an existing '
+                       'cluster (--scheduler); members with a summary are not run again. '
+                       'Writes DIR/ensemble.json and DIR/STORM_band.png. Exit code 0 when '
+                       'every member completed, 1 when some did not, 2 on bad input.')
+    p.add_argument('spec', nargs='?', metavar='SPEC.yaml', help='ensemble spec')
+    p.add_argument('--out', metavar='DIR', help='output folder (one folder per member)')
+    p.add_argument('--scheduler', metavar='ADDRESS',
+                   help='Dask scheduler of an existing cluster, e.g. tcp://HOST:8786 (default: '
+                   'a LocalCluster on this machine)')
+    p.add_argument('--workers', type=int, metavar='N',
+                   help='processes of the local cluster (default: the CPUs available)')
+    p.add_argument('--aggregate', metavar='DIR',
+                   help='only rebuild DIR/ensemble.json and the figures from the member folders')
+    p.add_argument('--bench', action='store_true',
+                   help='time SPEC on local clusters of 1 and N (--workers) workers in '
+                   'DIR/workers_1, DIR/workers_N; print members per hour and the scaling '
+                   'efficiency as JSON (also DIR/bench.json)')
+    p.add_argument('--no-progress', action='store_true', help='no progress bar')
+    p.set_defaults(func=cmd_ensemble)
     return parser
 
 

@@ -2,7 +2,8 @@
 names a known case explicitly, is called CASE.yaml (the file `isph-twin run CASE` picks by
 default) or CASE_VARIANT.yaml (e.g. vertical_jet_twin.yaml), and writes floats as floats
 (ROS 2 parameters are typed: 2 is an integer, not a double). twin_node*.yaml are node
-configurations of a scour case."""
+configurations of a scour case. config/ensemble_*.yaml are ensemble specs, not parameter files
+(checked by test_ensemble.py)."""
 
 import glob
 import os
@@ -15,7 +16,8 @@ from isph_twin import cli
 from isph_twin import params
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-CONFIGS = sorted(glob.glob(os.path.join(ROOT, 'config', '*.yaml')))
+CONFIGS = sorted(p for p in glob.glob(os.path.join(ROOT, 'config', '*.yaml'))
+                 if not os.path.basename(p).startswith('ensemble_'))
 DEFAULTS = [p for p in CONFIGS if os.path.splitext(os.path.basename(p))[0] in cases.CASES]
 
 

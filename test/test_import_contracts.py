@@ -1,6 +1,7 @@
 """The rings' import contracts (.importlinter, checked with import-linter): each ring imports
-only from the rings below it (cli > ros > offline > io > twin > cases > core > params), the
-model rings import no ROS, MCAP, Rerun or Dask module, and offline runs never need the node.
+only from the rings below it (cli > ensemble > ros > offline > io > twin > cases > core >
+params), the model rings import no ROS, MCAP, Rerun or Dask module, and offline runs never need
+the node or Dask.
 Extends test_core_purity.py, which checks the modules core actually loads at run time."""
 
 import configparser

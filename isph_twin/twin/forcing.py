@@ -85,9 +85,9 @@ class ForcingSeries:
     @classmethod
     def from_record(cls, kind, times, values, source=None, info=None, factor=1.0):
         """A series from recorded arrays: ``times`` [s of model time], ``values`` (n,) for a
-        water level or (n, 3) for an inflow; ``factor`` as in the class. Non-finite samples are left out (counted in
-        ``dropped``); ValueError when none is left, for mismatched sizes or times that go
-        backwards."""
+        water level or (n, 3) for an inflow; ``factor`` as in the class. Non-finite samples
+        are left out (counted in ``dropped``); ValueError when none is left, for mismatched
+        sizes or times that go backwards."""
         t = np.asarray(times, float)
         v = np.asarray(values, float)
         v = v.reshape(-1, 3) if kind == 'inflow' else v.reshape(-1, 1)
