@@ -12,8 +12,9 @@ out of the statistics):
   the case writes them; ``bottom_reached`` counts the members whose hole reached the bottom of
   the sand layer (their depth then means "at least");
 - ``max_depth_over_time``: the same quantiles of the maximum scour depth (``series.csv``) at the
-  output times of the member with the most rows, each member interpolated linearly onto them,
-  up to the shortest completed window;
+  output times of the window (multiples of ``output_interval`` and the end; each member's row
+  recorded at the first step that reached that time, its last row at the end, which is the
+  depth of its summary);
 - ``final_profile``: the envelope (min, p10, median, p90, max) of the bed level ``zb`` and of the
   scour depth at the end (``profile.csv``), on the x of the finest member (a member with another
   spacing is interpolated);
@@ -127,14 +128,30 @@ def spearman(x, y):
 
 
 def _time_band(dirs):
-    cols = [c for c in (_read_columns(os.path.join(d, 'series.csv'), ('t', 'max_depth'))
-                        for d in dirs) if c is not None and c['t'].size]
+    """Quantiles of the maximum scour depth at the output times of the window: t_k = k times
+    the (largest) output interval of the members and the window's end; a member's value at t_k
+    is its row recorded at the first step that reached t_k (as the runner records it), its
+    last row at the end."""
+    cols, interval, end = [], 0.0, None
+    for d in dirs:
+        c = _read_columns(os.path.join(d, 'series.csv'), ('t', 'max_depth'))
+        s = read_summary(d)
+        if c is None or not c['t'].size or s is None:
+            continue
+        cols.append(c)
+        interval = max(interval, float(s['config']['output_interval']))
+        end = float(s['duration']) if end is None else min(end, float(s['duration']))
     if not cols:
         return None
-    end = min(float(c['t'][-1]) for c in cols)
-    ref = max(cols, key=lambda c: c['t'].size)['t']
-    t = ref[ref <= end + 1e-9]
-    rows = [np.interp(t, c['t'], c['max_depth']) for c in cols]
+    tol = 1e-9 * max(1.0, end)
+    t = np.arange(0.0, end + tol, interval)
+    if end - t[-1] > tol:
+        t = np.append(t, end)
+    rows = []
+    for c in cols:
+        k = np.minimum(np.searchsorted(c['t'], t - tol), c['t'].size - 1)
+        k[-1] = c['t'].size - 1
+        rows.append(c['max_depth'][k])
     doc = {'t': t.tolist(), 'members': len(cols)}
     doc.update(_band(rows))
     return doc

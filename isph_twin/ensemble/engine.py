@@ -243,7 +243,8 @@ def run_ensemble(spec, out_dir, scheduler=None, workers=None, progress=True, ech
                  client=None):
     """Run the ensemble ``spec`` (a normalized spec, :func:`isph_twin.ensemble.spec.load_spec`)
     into ``out_dir`` and aggregate it; returns {'ran', 'skipped', 'wall_s', 'workers',
-    'scheduler', 'counts', 'ensemble'}. ``client``: an open Dask client to use (else one is
+    'scheduler', 'counts', 'ensemble', 'reports' (one per member run: name, status, message,
+    wall_s, max_depth, pid)}. ``client``: an open Dask client to use (else one is
     opened from ``scheduler`` / ``workers`` and closed at the end)."""
     planned = prepare(spec, out_dir)
     cluster = None
@@ -275,7 +276,7 @@ def run_ensemble(spec, out_dir, scheduler=None, workers=None, progress=True, ech
             'statuses': {s: sum(1 for r in reports if r['status'] == s)
                          for s in sorted({r['status'] for r in reports})}}
     _append_run(out_dir, info)
-    return dict(info, counts=doc['counts'], ensemble=doc)
+    return dict(info, counts=doc['counts'], ensemble=doc, reports=reports)
 
 
 def bench(spec, out_dir, worker_counts=(1, 2), echo=None):

@@ -8,9 +8,10 @@ the bag (:func:`isph_twin.offline.run_outputs.forcing_from_bag`, with ``forcing.
 (every parameter of the member), ``summary.json``, ``series.csv``, ``profile.csv`` and the plots.
 
 A member folder holds ``member.json`` (the plan: storm, bag window, perturbation; written before
-the run) and, once run, ``summary.json`` (the run completed, diverged or failed inside the model)
-or ``failure.json`` (an exception, or a worker lost more often than Dask retries). A member
-whose ``summary.json`` reads back is done and is never run again (resume); one with only a
+the run), ``attempt.json`` (host, process and start of the latest attempt: after a lost worker,
+which one it was) and, once run, ``summary.json`` (the run completed, diverged or failed inside
+the model) or ``failure.json`` (an exception, or a worker lost more often than Dask retries). A
+member whose ``summary.json`` reads back is done and is never run again (resume); one with only a
 ``failure.json`` is run again.
 
 No Dask here (a worker imports this module; the engine owns the cluster).
@@ -18,10 +19,12 @@ No Dask here (a worker imports this module; the engine owns the cluster).
 
 import json
 import os
+import socket
 import time
 import traceback
 
 MEMBER_FILE = 'member.json'
+ATTEMPT_FILE = 'attempt.json'
 SUMMARY_FILE = 'summary.json'
 FAILURE_FILE = 'failure.json'
 COMPLETED = ('ok', 'degraded')     # a run that reached its duration (degraded: a check broke)
@@ -117,6 +120,9 @@ def run_member(member, member_dir):
         stale = os.path.join(member_dir, FAILURE_FILE)
         if os.path.exists(stale):
             os.remove(stale)
+        write_json(os.path.join(member_dir, ATTEMPT_FILE),
+                   {'host': socket.gethostname(), 'pid': os.getpid(),
+                    'started': time.strftime('%Y-%m-%dT%H:%M:%S%z')})
         cfg = member_config(member)
         forcing, _ = forcing_from_bag(member['bag'], driving_kind(cfg),
                                       start=member['bag_start'], factor=cfg['forcing.factor'])

@@ -165,6 +165,7 @@ def _grid(doc):
     names, values = [], []
     for name, vals in grid.items():
         where = f'grid.{name}'
+        _param(name, where)
         if not isinstance(vals, list) or not vals:
             raise SpecError(f'{where}: expected a list of one or more values')
         names.append(name)
