@@ -285,6 +285,13 @@ def bench(spec, out_dir, worker_counts=(1, 2), echo=None):
     the last result and includes each worker's first numba load), and the scaling efficiency
     rate(N) / (N rate(1)). Writes ``out_dir/bench.json`` and returns it."""
     import platform
+
+    def load():
+        try:
+            return list(os.getloadavg())
+        except OSError:
+            return None
+    load_start = load()
     rows = []
     for n in worker_counts:
         d = os.path.join(out_dir, f'workers_{n}')
@@ -299,13 +306,9 @@ def bench(spec, out_dir, worker_counts=(1, 2), echo=None):
     base = rows[0]['members_per_hour'] / rows[0]['workers']
     for r in rows:
         r['efficiency'] = r['members_per_hour'] / (r['workers'] * base)
-    try:
-        load = os.getloadavg()
-    except OSError:
-        load = None
     doc = {'machine': {'cpus': local_worker_count(), 'platform': platform.platform(),
                        'processor': platform.processor() or platform.machine(),
-                       'load_average_at_end': load},
+                       'load_average_at_start': load_start, 'load_average_at_end': load()},
            'members': len(plan_members(spec)), 'storms': [s['name'] for s in spec['storms']],
            'rows': rows,
            'note': 'wall time from the first submit to the last result; each worker loads the '
