@@ -80,6 +80,8 @@ def test_quick_spec_plans_four_members():
     ({'grid': {'sand.porosity': [0.4, 1.5]}}, r'grid\.sand\.porosity\[1\]: sand\.porosity'),
     ({'grid': {'forcing.factor': [1.0, 2.0]}},
      r'grid\.forcing\.factor: 2 is outside the uncertainty .*factors 0\.7 to 1\.5'),
+    ({'set': {'forcing': {'factor': 0.5}}, 'grid': {'bag_start_shift': [0.0]}},
+     r'set\.forcing\.factor: 0\.5 is outside'),
     ({'grid': {'duration': [1.0]}}, r'grid\.duration: duration is set by the ensemble'),
     ({'grid': {'bag_start_shift': [-2000.0]}}, r'before its first sample'),
     ({'set': {'solver': {'dxx': 0.1}}}, r'set\.solver\.dxx: unknown parameter'),

@@ -284,6 +284,8 @@ def normalize(doc, base):
     else:
         sampling, names, samples = 'none', [], [{}]
     _check_factors(storms, names, samples, sampling)
+    if 'forcing.factor' in overrides and 'forcing.factor' not in names:
+        _check_factors(storms, ['forcing.factor'], [overrides], 'set')
     if SHIFT in names:
         for st in storms:
             for s in samples:
