@@ -354,3 +354,25 @@ def test_a_member_that_fails_is_recorded_and_the_others_go_on(remote, tmp_path):
     st = res['ensemble']['storms']['kamaishi']
     assert st['completed'] == 1 and st['not_completed']['kamaishi-001']['status'] == 'error'
     assert os.path.exists(os.path.join(out, 'kamaishi-000', 'summary.json'))
+
+
+def test_progress_bar_counts_done_running_failed(monkeypatch, capsys):
+    import tqdm
+    from isph_twin.ensemble import engine
+
+    class Shown(tqdm.tqdm):                 # as on a terminal (pytest's stderr is none)
+        def __init__(self, *args, **kwargs):
+            kwargs['disable'] = False
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(tqdm, 'tqdm', Shown)
+    bar = engine._Progress(3, 1, True, echo=None)
+    bar.set_running(2)
+    bar.finished('kamaishi-001', 'ok', None, 1.5, 4.0)
+    bar.finished('kamaishi-002', 'error', 'ValueError: boom', None, None)
+    bar.close()
+    err = capsys.readouterr().err
+    assert 'member kamaishi-001: ok, max scour 1.5 m, 4.0 s' in err
+    assert 'member kamaishi-002: error: ValueError: boom' in err
+    assert 'ensemble: 2/3 done' in err and 'running 2, failed 1, 1 done before' in err
+    assert 'running 0, failed 1' in err

@@ -107,16 +107,15 @@ class _Progress:
         self.echo = echo
         self.bar = tqdm(total=total, desc='ensemble', unit='member', file=sys.stderr,
                         disable=None if enabled else True, mininterval=0.5,
-                        bar_format='{desc}: {n}/{total} {bar} [{elapsed}<{remaining}] '
+                        bar_format='{desc}: {n}/{total} done {bar} [{elapsed}<{remaining}]'
                                    '{postfix}')
         self.skipped = skipped
         self.failed = 0
         self.running = 0
 
     def _postfix(self):
-        self.bar.set_postfix_str(f'done {self.bar.n}, running {self.running}, failed '
-                                 f'{self.failed}' + (f', {self.skipped} already done'
-                                                     if self.skipped else ''))
+        self.bar.set_postfix_str(f'running {self.running}, failed {self.failed}'
+                                 + (f', {self.skipped} done before' if self.skipped else ''))
 
     def set_running(self, n):
         if n != self.running:
@@ -138,6 +137,7 @@ class _Progress:
         self._postfix()
 
     def close(self):
+        self.set_running(0)
         self.bar.close()
 
 
