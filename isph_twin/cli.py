@@ -760,9 +760,9 @@ def build_parser():
     p = sub.add_parser('ensemble', help='run a storm ensemble on Dask and aggregate it',
                        description='Run every member of SPEC (a case, storms = bag windows, '
                        'perturbations as a grid or a Latin-hypercube sample; see the README, '
-                       '"Ensembles") as an ordinary offline run in DIR/MEMBER/, on a local Dask '
-                       'cluster (one process per CPU, one numba thread each) or on an existing '
-                       'cluster (--scheduler); members with a summary are not run again. '
+                       '"Storm ensembles") as an ordinary offline run in DIR/MEMBER/, on a local '
+                       'Dask cluster (one process per CPU, one numba thread each) or on an '
+                       'existing cluster (--scheduler); members with a summary are not run again. '
                        'Writes DIR/ensemble.json and DIR/STORM_band.png. Exit code 0 when '
                        'every member completed, 1 when some did not, 2 on bad input.')
     p.add_argument('spec', nargs='?', metavar='SPEC.yaml', help='ensemble spec')

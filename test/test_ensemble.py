@@ -376,3 +376,63 @@ def test_progress_bar_counts_done_running_failed(monkeypatch, capsys):
     assert 'member kamaishi-002: error: ValueError: boom' in err
     assert 'ensemble: 2/3 done' in err and 'running 2, failed 1, 1 done before' in err
     assert 'running 0, failed 1' in err
+
+
+def _fake_member(out, name, status, depth, factor, loads=None, failure=None):
+    """A member folder as the runner and run_member leave it (no run)."""
+    from isph_twin.ensemble.member import record_failure
+    from isph_twin.ensemble.member import write_json
+    d = os.path.join(out, name)
+    os.makedirs(d)
+    write_json(os.path.join(d, 'member.json'), {
+        'name': name, 'storm': 'surge', 'index': 0, 'bag': 'b', 'bag_start': 0.0,
+        'duration': 1.0, 'perturbation': {'forcing.factor': factor}})
+    if failure is not None:
+        record_failure(d, 'error', failure)
+        return
+    s = {'status': status, 'message': None if status == 'ok' else 'went wrong',
+         'duration': 1.0, 'config': {'output_interval': 0.5}, 'wall_time_s': 1.0,
+         'scour': {'max_depth': depth, 'max_ridge': 0.0, 'width_at_half_depth': None,
+                   'x_at_max': 1.0, 'bottom_reached': False}}
+    if loads is not None:
+        s['loads'] = loads
+    write_json(os.path.join(d, 'summary.json'), s)
+    with open(os.path.join(d, 'series.csv'), 'w') as f:
+        f.write('t,max_depth\n0.0,0.0\n0.5004,' + repr(depth / 2) + '\n1.0003,' + repr(depth)
+                + '\n')
+    with open(os.path.join(d, 'profile.csv'), 'w') as f:
+        f.write('x,zb0,zb,scour_depth\n0.5,0.0,' + repr(-depth) + ',' + repr(depth) + '\n')
+
+
+def test_aggregate_takes_any_loads_and_leaves_out_what_did_not_complete(tmp_path):
+    """The wall load / exit-gradient maxima are aggregated generically when a case writes
+    them; diverged and errored members are listed with their message, not counted."""
+    from isph_twin.ensemble.aggregate import aggregate
+    out = str(tmp_path)
+    depths = [0.1, 0.4, 0.2, 0.8, 0.3]
+    for k, dep in enumerate(depths):
+        _fake_member(out, f'surge-{k:03d}', 'ok' if k != 2 else 'degraded', dep, 1.0 + 0.1 * k,
+                     loads={'wall': {'force_max': 1000.0 * dep, 'flag': True},
+                            'exit_gradient_max': dep / 4})
+    _fake_member(out, 'surge-005', 'diverged', 9.0, 2.0)
+    _fake_member(out, 'surge-006', None, None, 2.1, failure='ValueError: no fluid')
+    doc = aggregate(out, plots=False)
+    st = doc['storms']['surge']
+    assert doc['counts'] == {'ok': 4, 'degraded': 1, 'diverged': 1, 'error': 1}
+    assert st['completed'] == 5 and set(st['not_completed']) == {'surge-005', 'surge-006'}
+    assert st['not_completed']['surge-006'] == {'status': 'error',
+                                                'message': 'ValueError: no fluid'}
+    force = st['outcomes']['loads.wall.force_max']
+    assert force['median'] == pytest.approx(1000.0 * np.median(depths))
+    assert force['p90'] == pytest.approx(1000.0 * np.percentile(depths, 90))
+    assert st['outcomes']['loads.exit_gradient_max']['max'] == pytest.approx(0.2)
+    assert 'loads.wall.flag' not in st['outcomes']               # a bool is not a load
+    assert st['outcomes']['scour.width_at_half_depth']['n'] == 0
+    tb = st['max_depth_over_time']
+    assert tb['t'] == [0.0, 0.5, 1.0] and tb['max'] == [0.0, 0.4, 0.8]
+    assert tb['median'][-1] == pytest.approx(np.median(depths))
+    assert st['final_profile']['scour_depth']['min'] == [0.1]
+    rho = st['sensitivity']['scour.max_depth'][0]
+    from scipy.stats import spearmanr
+    assert rho['spearman'] == pytest.approx(spearmanr([1.0, 1.1, 1.2, 1.3, 1.4],
+                                                      depths).statistic)
