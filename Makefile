@@ -22,7 +22,13 @@ DEMO_WINDOW ?= --bag-start 1465 --duration 30
 # 20 s of bag time; leaves out/main_job/{summary.json, mcap/, run.rrd, checkpoints/, *.log}.
 MAIN_JOB_WINDOW ?= --start 1465 --duration 20
 
-.PHONY: setup test demo demo-dam-break bench lint main-job
+# The main job's window as a storm ensemble on a local Dask cluster (README, "Storm
+# ensembles"): 3 bag starts x 3 level factors -> out/ensemble_kamaishi/{ensemble.json,
+# kamaishi_band.png, kamaishi-NNN/}; run again to finish a cut-short ensemble.
+ENSEMBLE_SPEC ?= config/ensemble_kamaishi.yaml
+ENSEMBLE_OUT ?= out/ensemble_kamaishi
+
+.PHONY: setup test demo demo-dam-break bench lint main-job ensemble
 
 setup:
 	bash scripts/setup_venv.sh
@@ -43,6 +49,9 @@ demo-dam-break: setup
 
 main-job: setup
 	$(RUN_ENV) $(PY) scripts/main_job.py --out out/main_job $(MAIN_JOB_WINDOW)
+
+ensemble: setup
+	$(RUN_ENV) $(VENV)/bin/isph-twin ensemble $(ENSEMBLE_SPEC) --out $(ENSEMBLE_OUT)
 
 bench: setup
 	$(RUN_ENV) $(VENV)/bin/isph-twin bench --json
