@@ -21,7 +21,9 @@ import time
 import numpy as np
 
 from isph_twin import params
-from isph_twin.cases import build
+# the module, not its build: a Twin built after a test patched cases.build (and undid it) must
+# not keep the patched function (the import-time name did, and broke later runs in one session)
+from isph_twin import cases
 from isph_twin.twin.forcing import check_input
 
 SCOUR_CASES = ('vertical_jet', 'seawall_overflow', 'pipeline_scour')
@@ -71,7 +73,7 @@ class Twin:
         self._build()
 
     def _build(self):
-        self.case = build(self.cfg['case'], self.cfg)
+        self.case = cases.build(self.cfg['case'], self.cfg)
         self.steps = 0
         self.idle_steps = 0
 
