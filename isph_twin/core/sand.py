@@ -255,6 +255,112 @@ def _slide_plan(H, tan_repose, window):
     return src, dst
 
 
+@nb.njit(cache=True)
+def _swap_in_nb(pos, kind, i, tx, tz, r2):
+    """Put particle i on (tx, tz); the nearest moving particle (water or suspended sand, i
+    left out) within ``r2`` (squared distance) takes i's old place (:meth:`SandBed._swap_in`)."""
+    j, d2 = nearest_mobile(pos, kind, tx, tz, i, True)
+    if j >= 0 and d2 < r2:
+        pos[j, 0] = pos[i, 0]
+        pos[j, 1] = pos[i, 1]
+    pos[i, 0] = tx
+    pos[i, 1] = tz
+
+
+@nb.njit(cache=True)
+def _deposit_grains(sus, ix, iz, pos, vel, kind, occ, site, pick, exit_gradient, x0, z0, dx,
+                    r2):
+    """Deposit the grains ``sus`` on their free sites (ix, iz), in that order (a site taken by
+    an earlier grain of the call is skipped): each goes to the site centre (swapping with a
+    moving particle there, :func:`_swap_in_nb`), becomes bed sand at rest, and its site's
+    pick-up and exit-gradient accumulators restart. Returns the grains deposited."""
+    n = 0
+    for k in range(sus.shape[0]):
+        a = ix[k]
+        b = iz[k]
+        if occ[a, b]:
+            continue                      # taken by another grain in this call
+        i = sus[k]
+        _swap_in_nb(pos, kind, i, x0 + (a + 0.5) * dx, z0 + (b + 0.5) * dx, r2)
+        kind[i] = sph.SAND
+        vel[i, 0] = 0.0
+        vel[i, 1] = 0.0
+        pick[a, b] = 0.0
+        exit_gradient[a, b] = 0.0
+        occ[a, b] = True
+        site[a, b] = i
+        n += 1
+    return n
+
+
+@nb.njit(cache=True)
+def _column_heights(occ, H):
+    """H[i] = index of the highest occupied site of column i + 1 (0: empty column)."""
+    ncol, nrow = occ.shape
+    for c in range(ncol):
+        top = 0
+        for r in range(nrow):
+            if occ[c, r]:
+                top = r + 1
+        H[c] = top
+
+
+@nb.njit(cache=True)
+def _slide_sweeps(occ, site, blocked, pos, vel, kind, pick, tan_repose, window, max_sweeps,
+                  x0, z0, dx, r2):
+    """Up to ``max_sweeps`` avalanche sweeps (:func:`_slide_plan` moves, applied in order: the
+    top grain of the source column goes to the free site on top of the target column, a
+    moving particle there taking its place; rock and full or blocked columns stay). Returns
+    (grains moved, whether the bed is now within the repose limit or has no move left)."""
+    ncol, nrow = occ.shape
+    H = np.zeros(ncol, np.int64)
+    moved = 0
+    for _ in range(max_sweeps):
+        _column_heights(occ, H)
+        # nothing too steep anywhere (the usual case): done, without the column loop
+        steep = False
+        for w in range(1, window + 1):
+            if w >= ncol:
+                break
+            lim = w * tan_repose + 1.0
+            for c in range(ncol - w):
+                if abs(H[c + w] - H[c]) > lim:
+                    steep = True
+                    break
+            if steep:
+                break
+        if not steep:
+            return moved, True
+        src, dst = _slide_plan(H, tan_repose, window)
+        if src.shape[0] == 0:
+            return moved, True
+        before = moved
+        for m in range(src.shape[0]):
+            i = src[m]
+            j = dst[m]
+            ki = H[i] - 1
+            kj = H[j]
+            if kj >= nrow or ki < 0 or blocked[j, kj]:
+                continue
+            p = site[i, ki]
+            if p < 0:
+                continue                  # rock does not slide
+            _swap_in_nb(pos, kind, p, x0 + (j + 0.5) * dx, z0 + (kj + 0.5) * dx, r2)
+            vel[p, 0] = 0.0
+            vel[p, 1] = 0.0
+            occ[i, ki] = False
+            site[i, ki] = -1
+            occ[j, kj] = True
+            site[j, kj] = p
+            pick[j, kj] = 0.0
+            H[i] -= 1
+            H[j] += 1
+            moved += 1
+        if moved == before:
+            return moved, True            # only rock or a full column in the way
+    return moved, False
+
+
 def sand_params(cfg):
     """The scour-criterion keyword arguments of :func:`critical_velocity` from a
     :class:`isph_twin.params.ModelConfig`."""
@@ -326,6 +432,8 @@ class SandBed:
         self.last_ratio = 0.0
         self.max_ratio = 0.0
         self._kernels()
+        # squared distance within which a moving particle gives way to a grain put on a site
+        self._r2_swap = (0.6 * self.dx) ** 2
         # the last occupancy the avalanche sweep found stable: the sweep is skipped while the
         # bed is unchanged
         self._stable_occ = None
@@ -628,14 +736,6 @@ class SandBed:
             st.pos[j] = pi
             st.vel[i] = st.vel[j]
 
-    def _swap_in(self, i, target):
-        """Put particle i on ``target``; a moving particle sitting there takes i's old place."""
-        st = self.model.state
-        j, d2 = nearest_mobile(st.pos, st.kind, float(target[0]), float(target[1]), int(i), True)
-        if j >= 0 and d2 < (0.6 * self.dx) ** 2:
-            st.pos[j] = st.pos[i]
-        st.pos[i] = target
-
     def _deposit(self, occ, site, in_air=None):
         st = self.model.state
         sus = np.nonzero(st.kind == sph.SUSPENDED)[0]
@@ -656,19 +756,9 @@ class SandBed:
         slow = speed < ubc
         if in_air is not None:
             slow |= in_air[sus]               # landed out of the water: nothing carries it
-        n = 0
-        for i, a, b in zip(sus[slow], ix[slow], iz[slow]):
-            if occ[a, b]:
-                continue                      # taken by another grain in this call
-            self._swap_in(i, self.centre(a, b)[0])
-            st.kind[i] = sph.SAND
-            st.vel[i] = 0.0
-            self.pick[a, b] = 0.0
-            self.exit_gradient[a, b] = 0.0
-            occ[a, b] = True
-            site[a, b] = i
-            n += 1
-        return n
+        return int(_deposit_grains(sus[slow], ix[slow], iz[slow], st.pos, st.vel, st.kind, occ,
+                                   site, self.pick, self.exit_gradient, self.x0, self.z0,
+                                   self.dx, self._r2_swap))
 
     def _fall(self, occ, site):
         st = self.model.state
@@ -696,37 +786,10 @@ class SandBed:
         """Up to ``max_sweeps`` sweeps of moves; returns (grains moved, whether the bed is now
         within the repose limit or has no possible move left)."""
         st = self.model.state
-        moved = 0
-        for _ in range(max_sweeps):
-            H = self._heights(occ)
-            # nothing too steep anywhere (the usual case): done, without the column loop
-            if not any(np.any(np.abs(H[w:] - H[:-w]) > w * self.tan_repose + 1.0)
-                       for w in range(1, window + 1) if w < H.size):
-                return moved, True
-            src, dst = _slide_plan(H.astype(np.int64), self.tan_repose, window)
-            if src.size == 0:
-                return moved, True
-            before = moved
-            for i, j in zip(src.tolist(), dst.tolist()):
-                ki, kj = H[i] - 1, H[j]
-                if kj >= self.nrow or ki < 0 or self.blocked[j, kj]:
-                    continue
-                p = site[i, ki]
-                if p < 0:
-                    continue                  # rock does not slide
-                self._swap_in(p, self.centre(j, kj)[0])
-                st.vel[p] = 0.0
-                occ[i, ki] = False
-                site[i, ki] = -1
-                occ[j, kj] = True
-                site[j, kj] = p
-                self.pick[j, kj] = 0.0
-                H[i] -= 1
-                H[j] += 1
-                moved += 1
-            if moved == before:
-                return moved, True            # only rock or a full column in the way
-        return moved, False
+        moved, stable = _slide_sweeps(occ, site, self.blocked, st.pos, st.vel, st.kind,
+                                      self.pick, self.tan_repose, window, max_sweeps, self.x0,
+                                      self.z0, self.dx, self._r2_swap)
+        return int(moved), bool(stable)
 
     # ------------------------------------------------------------------ outputs
     def columns(self):
