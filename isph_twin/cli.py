@@ -315,20 +315,31 @@ def _print_summary(s, out_dir):
 
 
 def cmd_bench(args):
-    if any(n < 1 for n in args.particles) or args.steps < 1 or args.warmup < 0:
-        raise UserError('--particles must be >= 1, --steps >= 1 and --warmup >= 0')
-    from isph_twin.offline.bench import bench
-    from isph_twin.offline.bench import format_table
+    steps = args.steps if args.steps is not None else (100 if args.case else 20)
+    if (any(n < 1 for n in args.particles) or steps < 1 or args.warmup < 0
+            or args.repeats < 1 or not args.warmup_time >= 0.0):
+        raise UserError('--particles must be >= 1, --steps >= 1, --repeats >= 1, --warmup >= 0 '
+                        'and --warmup-time >= 0')
+    from isph_twin.offline import bench as bm
 
     def log(msg):
         print(msg, file=sys.stderr, flush=True)
 
-    doc = bench(tuple(args.particles), steps=args.steps, warmup=args.warmup, log=log)
+    if args.case:
+        if not os.path.isfile(args.case):
+            raise UserError(f'--case: no configuration file {args.case!r}')
+        doc = bm.bench_case(args.case, steps=steps, repeats=args.repeats,
+                            warmup_s=args.warmup_time, log=log)
+        table = bm.format_case_table
+    else:
+        doc = bm.bench(tuple(args.particles), steps=steps, warmup=args.warmup, log=log,
+                       repeats=args.repeats)
+        table = bm.format_table
     if args.json:
         json.dump(doc, sys.stdout, indent=2)
         sys.stdout.write('\n')
     else:
-        print(format_table(doc))
+        print(table(doc))
     return EXIT_OK
 
 
@@ -638,17 +649,27 @@ def build_parser():
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser('bench', help='time the ISPH step on the dam break at a few sizes',
+    p = sub.add_parser('bench', help='time the ISPH step on the dam break at a few sizes, or a '
+                       'twin configuration step',
                        description='Benchmark the step on the dam break: per size, warm-up '
-                       'steps (untimed, numba compilation), then timed steps.')
+                       'steps (untimed, numba compilation), then timed steps. With --case, '
+                       'the whole twin step (bed update included) on a twin configuration '
+                       'file after a simulated warm-up.')
     p.add_argument('--json', action='store_true', help='print one JSON document to stdout')
     p.add_argument('--particles', type=int, nargs='+', metavar='N',
                    default=[10000, 30000, 114000],
                    help='target particle counts, fluid + wall (default: 10000 30000 114000)')
-    p.add_argument('--steps', type=int, default=20, metavar='N',
-                   help='timed steps per size (default 20)')
+    p.add_argument('--case', metavar='CONFIG',
+                   help='benchmark the twin on this configuration file instead (e.g. '
+                   'config/seawall_overflow_twin.yaml, config/vertical_jet_twin.yaml)')
+    p.add_argument('--steps', type=int, default=None, metavar='N',
+                   help='timed steps per block (default 20; 100 with --case)')
+    p.add_argument('--repeats', type=int, default=1, metavar='R',
+                   help='timed blocks; the figures are medians over them (default 1)')
     p.add_argument('--warmup', type=int, default=10, metavar='N',
                    help='untimed warm-up steps per size (default 10)')
+    p.add_argument('--warmup-time', type=float, default=2.0, metavar='S',
+                   help='with --case: untimed simulated seconds before timing (default 2)')
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser('params', help='list every parameter',

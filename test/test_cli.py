@@ -259,3 +259,25 @@ def test_bench_json_small():
                 'mean_ppe_iterations', 'amg_setups', 'real_time_factor'):
         assert key in r, key
     assert set(r['split_ms_per_step']) == {'neighbours', 'assembly', 'solve', 'rest'}
+
+
+def test_bench_case_json_twin_config():
+    cfg = os.path.join(ROOT, 'config', 'seawall_overflow_twin.yaml')
+    proc = _cli('bench', '--json', '--case', cfg, '--steps', '3', '--repeats', '2',
+                '--warmup-time', '0.5')
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(proc.stdout)
+    assert doc['case'] == 'seawall_overflow' and doc['repeats'] == 2
+    (r,) = doc['results']
+    assert r['status'] == 'ok'
+    assert r['steps'] == 3 and len(r['ms_per_step_repeats']) == 2
+    assert r['particles'] > 1000 and r['T_start'] >= 0.5
+    assert set(r['split_ms_per_step']) == {'neighbours', 'assembly', 'solve', 'rest', 'bed',
+                                           'twin'}
+    assert min(r['ms_per_step_repeats']) <= r['ms_per_step'] <= max(r['ms_per_step_repeats'])
+
+
+def test_bench_case_missing_config_is_one_line_error(tmp_path):
+    proc = _cli('bench', '--case', str(tmp_path / 'none.yaml'))
+    assert proc.returncode != 0
+    assert 'no configuration file' in proc.stderr

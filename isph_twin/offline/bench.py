@@ -1,8 +1,18 @@
-"""Throughput benchmark of the ISPH step on the dam-break case at a few particle counts.
+"""Throughput benchmark of the ISPH step on the dam-break case at a few particle counts, and
+of the twin's whole step on a twin configuration.
 
-For each target size the spacing dx is chosen so that fluid + wall particles come close to the
-target; ``warmup`` steps run untimed (numba compilation, first multigrid setup, and the column
-starts to collapse), then ``steps`` steps are timed. ``isph-twin bench`` calls :func:`bench`.
+Dam break (:func:`bench`): for each target size the spacing dx is chosen so that fluid + wall
+particles come close to the target; ``warmup`` steps run untimed (numba compilation, first
+multigrid setup, and the column starts to collapse), then ``repeats`` blocks of ``steps`` steps
+are timed; the figures are the medians over the blocks.
+
+Twin configuration (:func:`bench_case`, ``isph-twin bench --case CONFIG``): the
+:class:`~isph_twin.twin.twin.Twin` of a configuration file (the seawall's water level or the
+jet's inflow as configured) steps untimed until the flow is established (``warmup_s``
+simulated seconds), then ``repeats`` blocks of ``steps`` :meth:`Twin.step` calls are timed:
+median ms per step over the blocks and its split into the ISPH step's phases, the bed update
+and the rest of the twin's step (inlet, outlet, the step report). ``isph-twin bench`` calls
+both.
 """
 
 import datetime
@@ -91,8 +101,16 @@ def build_for(target, cfg=None, tries=4):
     return best
 
 
-def bench_one(target, steps=20, warmup=10, cfg=None):
-    """Time ``steps`` steps after ``warmup`` untimed ones at about ``target`` particles."""
+def _median_blocks(blocks):
+    """Medians over timed blocks, each a dict {'ms_per_step', 'split_ms_per_step': {...}}."""
+    keys = blocks[0]['split_ms_per_step']
+    return (float(np.median([b['ms_per_step'] for b in blocks])),
+            {k: float(np.median([b['split_ms_per_step'][k] for b in blocks])) for k in keys})
+
+
+def bench_one(target, steps=20, warmup=10, cfg=None, repeats=1):
+    """Time ``repeats`` blocks of ``steps`` steps after ``warmup`` untimed ones at about
+    ``target`` particles (medians over the blocks)."""
     from isph_twin.core import sph
     from isph_twin.core.solver import SimulationDiverged
     t_build = time.perf_counter()
@@ -110,31 +128,38 @@ def bench_one(target, steps=20, warmup=10, cfg=None):
             model.step()
         res['warmup_s'] = time.perf_counter() - t0
         t_start = model.state.t
-        split = {'neighbours': 0.0, 'assembly': 0.0, 'solve': 0.0, 'rest': 0.0}
-        iters, setups = [], 0
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            info = model.step()
-            iters.append(info.ppe_iterations)
-            setups += bool(info.amg_setup)
-            for k, v in info.timings.items():
-                split[k] = split.get(k, 0.0) + v
-        wall = time.perf_counter() - t0
+        iters, setups, blocks = [], 0, []
+        for _ in range(repeats):
+            split = {'neighbours': 0.0, 'assembly': 0.0, 'solve': 0.0, 'rest': 0.0}
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                info = model.step()
+                iters.append(info.ppe_iterations)
+                setups += bool(info.amg_setup)
+                for k, v in info.timings.items():
+                    split[k] = split.get(k, 0.0) + v
+            wall = time.perf_counter() - t0
+            blocks.append({'ms_per_step': 1e3 * wall / steps,
+                           'split_ms_per_step': {k: 1e3 * v / steps for k, v in split.items()}})
     except SimulationDiverged as e:
         res.update(status='diverged', message=str(e))
         return res
     sim = model.state.t - t_start
+    wall = sum(b['ms_per_step'] for b in blocks) * steps / 1e3
+    ms, split = _median_blocks(blocks)
     tscale = case.info['tscale']
     res.update({
+        'repeats': int(repeats),
         'wall_s': wall,
-        'ms_per_step': 1e3 * wall / steps,
-        'particle_steps_per_s': st.n * steps / wall,
+        'ms_per_step': ms,
+        'ms_per_step_repeats': [b['ms_per_step'] for b in blocks],
+        'particle_steps_per_s': 1e3 * st.n / ms,
         'mean_ppe_iterations': float(np.mean(iters)),
         'max_ppe_iterations': int(max(iters)),
         'amg_setups': setups,
-        'split_ms_per_step': {k: 1e3 * v / steps for k, v in split.items()},
+        'split_ms_per_step': split,
         'simulated_s': sim,
-        'mean_dt': sim / steps,
+        'mean_dt': sim / (steps * repeats),
         'real_time_factor': sim / wall,
         'T_start': t_start * tscale,
         'T_end': model.state.t * tscale,
@@ -142,15 +167,16 @@ def bench_one(target, steps=20, warmup=10, cfg=None):
     return res
 
 
-def bench(particles=DEFAULT_PARTICLES, steps=20, warmup=10, cfg=None, log=None):
+def bench(particles=DEFAULT_PARTICLES, steps=20, warmup=10, cfg=None, log=None, repeats=1):
     """Benchmark the dam break at each target size; returns a JSON-ready dict."""
-    if steps < 1 or warmup < 0:
-        raise ValueError('steps must be >= 1 and warmup >= 0')
+    if steps < 1 or warmup < 0 or repeats < 1:
+        raise ValueError('steps and repeats must be >= 1 and warmup >= 0')
     results = []
     for target in particles:
         if log:
-            log(f'bench: ~{target} particles, {warmup} warm-up + {steps} timed steps ...')
-        r = bench_one(target, steps, warmup, cfg)
+            log(f'bench: ~{target} particles, {warmup} warm-up + {repeats} x {steps} timed '
+                'steps ...')
+        r = bench_one(target, steps, warmup, cfg, repeats)
         if log:
             log(f'bench: {r["particles"]} particles: '
                 + (f'{r["ms_per_step"]:.1f} ms/step' if r['status'] == 'ok' else r['status']))
@@ -160,8 +186,114 @@ def bench(particles=DEFAULT_PARTICLES, steps=20, warmup=10, cfg=None, log=None):
         'case': 'dam_break',
         'steps': int(steps),
         'warmup': int(warmup),
+        'repeats': int(repeats),
         'machine': machine_info(),
         'results': results,
+    }
+
+
+# the split of a twin step: the ISPH step's phases, the bed update, and the rest of the step
+CASE_PHASES = ('neighbours', 'assembly', 'solve', 'rest', 'bed', 'twin')
+
+
+def bench_case(config, steps=50, repeats=5, warmup_s=2.0, log=None, max_warmup_steps=100000):
+    """Benchmark the twin's step on the configuration file ``config`` (see the module
+    docstring); returns a JSON-ready dict like :func:`bench`'s with one result."""
+    from isph_twin.twin.twin import Twin
+    if steps < 1 or repeats < 1 or not warmup_s >= 0.0:
+        raise ValueError('steps and repeats must be >= 1 and warmup_s >= 0')
+    cfg = params.load_config(config)
+    t_build = time.perf_counter()
+    tw = Twin(cfg)
+    build_s = time.perf_counter() - t_build
+    case = tw.case
+    if tw.forcing_kind == 'water_level':
+        tw.set_water_level(float(tw.cfg['seawall.water_level']))
+    res = {'config': str(config), 'case': tw.cfg['case'], 'dx': tw.dx, 'build_s': build_s,
+           'warmup_s': float(warmup_s), 'steps': int(steps), 'repeats': int(repeats),
+           'status': 'ok'}
+    bed_s = [0.0]
+    update = case.bed.update
+
+    def timed_update(dt):
+        a = time.perf_counter()
+        try:
+            return update(dt)
+        finally:
+            bed_s[0] += time.perf_counter() - a
+
+    from isph_twin.core.solver import SimulationDiverged
+    if log:
+        log(f'bench: {config}: warm-up to t = {warmup_s} s, then {repeats} x {steps} timed '
+            'steps ...')
+    try:
+        t0 = time.perf_counter()
+        n_warm = 0
+        while tw.t < warmup_s and n_warm < max_warmup_steps:
+            tw.step()
+            n_warm += 1
+        res['warmup_steps'] = n_warm
+        res['warmup_wall_s'] = time.perf_counter() - t0
+        case.bed.update = timed_update
+        t_start = tw.t
+        iters, setups, idle, blocks, n = [], 0, 0, [], []
+        for _ in range(repeats):
+            split = dict.fromkeys(CASE_PHASES, 0.0)
+            bed_s[0] = 0.0
+            wall = 0.0
+            for _ in range(steps):
+                a = time.perf_counter()
+                r = tw.step()
+                wall += time.perf_counter() - a
+                iters.append(r.ppe_iterations)
+                setups += r.amg_setup
+                idle += r.idle
+                n.append(r.n_particles)
+                for k, v in r.timings.items():
+                    split[k] = split.get(k, 0.0) + v
+            split['bed'] = bed_s[0]
+            split['twin'] = wall - sum(v for k, v in split.items() if k != 'twin')
+            blocks.append({'ms_per_step': 1e3 * wall / steps,
+                           'split_ms_per_step': {k: 1e3 * v / steps for k, v in split.items()}})
+    except SimulationDiverged as e:
+        res.update(status='diverged', message=str(e))
+    finally:
+        case.bed.update = update
+    if res['status'] == 'ok':
+        ms, split = _median_blocks(blocks)
+        sim = tw.t - t_start
+        wall = sum(b['ms_per_step'] for b in blocks) * steps / 1e3
+        res.update({
+            'particles': int(np.median(n)),
+            'particles_min': int(min(n)),
+            'particles_max': int(max(n)),
+            'ms_per_step': ms,
+            'ms_per_step_repeats': [b['ms_per_step'] for b in blocks],
+            'particle_steps_per_s': 1e3 * float(np.median(n)) / ms,
+            'split_ms_per_step': split,
+            'mean_ppe_iterations': float(np.mean(iters)),
+            'max_ppe_iterations': int(max(iters)),
+            'amg_setups': int(setups),
+            'idle_steps': int(idle),
+            'wall_s': wall,
+            'simulated_s': sim,
+            'mean_dt': sim / (steps * repeats),
+            'real_time_factor': sim / wall,
+            'T_start': t_start,
+            'T_end': tw.t,
+        })
+        if log:
+            log(f'bench: {res["particles"]} particles: {ms:.2f} ms/step (median of '
+                f'{repeats})')
+    return {
+        'date': datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds'),
+        'case': res['case'],
+        'config': str(config),
+        'steps': int(steps),
+        'warmup_s': float(warmup_s),
+        'repeats': int(repeats),
+        'machine': machine_info(),
+        'results': [res],
     }
 
 
@@ -193,4 +325,28 @@ def format_table(doc):
         lines.append(' '.join(f'{c:>12}' for c in cells))
     lines.append('')
     lines.append('neigh/assem/solve/rest: ms per step; RTF: simulated time / wall time')
+    return '\n'.join(lines)
+
+
+def format_case_table(doc):
+    """Readable table of a :func:`bench_case` result."""
+    m = doc['machine']
+    (r,) = doc['results']
+    lines = [
+        f'isph_twin bench, {doc["config"]} ({doc["case"]}), {doc["date"]}',
+        f'cpu: {m["cpu"]}, {m["nproc"]} cores, numba {m["numba"]} '
+        f'({m["numba_threads"]} threads, {m["numba_threading_layer"]})',
+        f'warm-up to t = {doc["warmup_s"]} s (untimed), then {doc["repeats"]} x '
+        f'{doc["steps"]} timed steps (medians)',
+        '',
+    ]
+    if r['status'] != 'ok':
+        lines.append(f'{r["status"]}: {r.get("message", "")}')
+        return '\n'.join(lines)
+    s = r['split_ms_per_step']
+    lines.append(f'{r["particles"]} particles, {r["ms_per_step"]:.3f} ms/step, '
+                 f'{r["particle_steps_per_s"] / 1e6:.3f} Mpart-step/s, '
+                 f'{r["mean_ppe_iterations"]:.1f} PPE it, {r["amg_setups"]} AMG setups, '
+                 f'{r["idle_steps"]} idle steps, RTF {r["real_time_factor"]:.3g}')
+    lines.append('ms per step: ' + ', '.join(f'{k} {s[k]:.3f}' for k in CASE_PHASES))
     return '\n'.join(lines)
