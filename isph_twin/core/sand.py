@@ -256,6 +256,130 @@ def _slide_plan(H, tan_repose, window):
 
 
 @nb.njit(cache=True)
+def _lattice(pos, kind, x0, z0, dx, occ, site):
+    """Fill ``site`` (the SAND particle on each lattice site, -1: none) and ``occ`` (sand or
+    rock there) from the particles; returns the first SAND particle outside the lattice, or -1
+    (rock outside it is ignored)."""
+    ncol, nrow = occ.shape
+    for c in range(ncol):
+        for r in range(nrow):
+            site[c, r] = -1
+            occ[c, r] = False
+    for i in range(pos.shape[0]):
+        if kind[i] != sph.SAND:
+            continue
+        c = np.int64(np.floor((pos[i, 0] - x0) / dx))
+        r = np.int64(np.floor((pos[i, 1] - z0) / dx))
+        if c < 0 or c >= ncol or r < 0 or r >= nrow:
+            return i
+        site[c, r] = i
+        occ[c, r] = True
+    for i in range(pos.shape[0]):
+        if kind[i] != sph.ROCK:
+            continue
+        c = np.int64(np.floor((pos[i, 0] - x0) / dx))
+        r = np.int64(np.floor((pos[i, 1] - z0) / dx))
+        if c >= 0 and c < ncol and r >= 0 and r < nrow:
+            occ[c, r] = True
+    return -1
+
+
+@nb.njit(cache=True)
+def _settle_grains(pos, kind, occ, blocked, x0, z0, dx, sink):
+    """Suspended grains sink by ``sink`` (w_s dt) unless their lower edge would enter an
+    occupied or blocked site or the bottom (:meth:`SandBed._settle`)."""
+    ncol, nrow = occ.shape
+    half = 0.5 * dx
+    for i in range(pos.shape[0]):
+        if kind[i] != sph.SUSPENDED:
+            continue
+        z_new = pos[i, 1] - sink
+        c = np.int64(np.floor((pos[i, 0] - x0) / dx))
+        r = np.int64(np.floor((z_new - half - z0) / dx))
+        if r < 0:
+            continue
+        if c >= 0 and c < ncol and r < nrow and (occ[c, r] or blocked[c, r]):
+            continue
+        pos[i, 1] = z_new
+
+
+@nb.njit(cache=True)
+def _hold_in_water(sus, pos, vel, wsum, top, wvz, w_air, in_air):
+    """The velocity caps of :meth:`SandBed._keep_in_water` from :func:`water_around`'s sums:
+    out of the water (wsum < ``w_air``) no upward velocity, marked in ``in_air``; at the top of
+    the water no faster upward than the water around. Returns the grains held down."""
+    held = 0
+    for k in range(sus.shape[0]):
+        i = sus[k]
+        air = wsum[k] < w_air
+        if air:
+            cap = 0.0
+            in_air[i] = True
+        elif pos[i, 1] >= top[k]:
+            cap = max(wvz[k], 0.0)
+        else:
+            continue
+        if vel[i, 1] > cap:
+            vel[i, 1] = cap
+            held += 1
+    return held
+
+
+@nb.njit(cache=True)
+def _fall_grains(occ, site, kind, vel):
+    """Sand grains with nothing below them (above the bottom row) become suspended, at rest,
+    all found on the bed as it was (:meth:`SandBed._fall`). Returns how many."""
+    ncol, nrow = occ.shape
+    hang = np.zeros(ncol * nrow, np.int64)
+    m = 0
+    for c in range(ncol):
+        for r in range(1, nrow):
+            if site[c, r] >= 0 and not occ[c, r - 1]:
+                hang[m] = c * nrow + r
+                m += 1
+    for k in range(m):
+        c = hang[k] // nrow
+        r = hang[k] % nrow
+        i = site[c, r]
+        kind[i] = sph.SUSPENDED
+        vel[i, 0] = 0.0
+        vel[i, 1] = 0.0
+        occ[c, r] = False
+        site[c, r] = -1
+    return m
+
+
+@nb.njit(cache=True)
+def _exit_gradients(idx, ix, iz, site, p, pos, rg, dx, relax, exit_gradient, out):
+    """The averaged upward seepage gradient of the surface grains ``idx`` at sites (ix, iz)
+    into ``out`` (:meth:`SandBed._piping`): i = (h_lo - h_up)/((lo - up) dx) between the sand
+    up = 1 and lo = 3 sites below the grain (the grain and 2 or 1 below where the layer is
+    thinner; 0 without sand below), relaxed into ``exit_gradient`` at the rate ``relax``
+    (min(1, dt / piping_time))."""
+    for k in range(idx.shape[0]):
+        a = ix[k]
+        b = iz[k]
+        i_up = 0.0
+        for m in range(3):
+            up = 1 if m == 0 else 0
+            lo = 3 if m == 0 else 2 if m == 1 else 1
+            if b - lo < 0:
+                continue
+            ju = site[a, b - up]
+            jl = site[a, b - lo]
+            if ju < 0 or jl < 0:
+                continue
+            if rg > 0.0:
+                dh = (p[jl] - p[ju]) / rg + pos[jl, 1] - pos[ju, 1]
+                i_up = dh / ((lo - up) * dx)
+            break
+        g = exit_gradient[a, b]
+        g += (i_up - g) * relax
+        exit_gradient[a, b] = g
+        out[k] = g
+
+
+@nb.njit(cache=True)
 def _swap_in_nb(pos, kind, i, tx, tz, r2):
     """Put particle i on (tx, tz); the nearest moving particle (water or suspended sand, i
     left out) within ``r2`` (squared distance) takes i's old place (:meth:`SandBed._swap_in`)."""
@@ -498,21 +622,12 @@ class SandBed:
 
     def _grid(self):
         st = self.model.state
-        sand = np.nonzero(st.kind == sph.SAND)[0]
-        ix, iz = self.site_of(st.pos[sand])
-        ok = (ix >= 0) & (ix < self.ncol) & (iz >= 0) & (iz < self.nrow)
-        if not ok.all():
-            bad = st.pos[sand[~ok][0]]
-            raise ValueError(f'sand bed: a sand particle at {bad} lies outside the lattice')
-        site = np.full((self.ncol, self.nrow), -1, np.int64)
-        site[ix, iz] = sand
-        occ = site >= 0
-        rock = np.nonzero(st.kind == sph.ROCK)[0]
-        if rock.size:
-            # rock (a rubble mound) is bed that never moves: occupied, but no site index
-            rx, rz = self.site_of(st.pos[rock])
-            ok = (rx >= 0) & (rx < self.ncol) & (rz >= 0) & (rz < self.nrow)
-            occ[rx[ok], rz[ok]] = True
+        occ = np.empty((self.ncol, self.nrow), bool)
+        site = np.empty((self.ncol, self.nrow), np.int64)
+        bad = _lattice(st.pos, st.kind, self.x0, self.z0, self.dx, occ, site)
+        if bad >= 0:
+            raise ValueError(f'sand bed: a sand particle at {st.pos[bad]} lies outside the '
+                             'lattice')
         return occ, site
 
     @staticmethod
@@ -589,17 +704,8 @@ class SandBed:
 
     def _settle(self, occ, dt):
         st = self.model.state
-        sus = np.nonzero(st.kind == sph.SUSPENDED)[0]
-        if sus.size == 0:
-            return
-        z_new = st.pos[sus, 1] - self.ws * dt
-        # the grain's lower edge must not enter a sand site (or the bottom)
-        probe = np.column_stack([st.pos[sus, 0], z_new - 0.5 * self.dx])
-        ix, iz = self.site_of(probe)
-        blocked = iz < 0
-        inside = (ix >= 0) & (ix < self.ncol) & (iz >= 0) & (iz < self.nrow)
-        blocked[inside] |= (occ | self.blocked)[ix[inside], iz[inside]]
-        st.pos[sus[~blocked], 1] = z_new[~blocked]
+        _settle_grains(st.pos, st.kind, occ, self.blocked, self.x0, self.z0, self.dx,
+                       self.ws * dt)
 
     def _keep_in_water(self, start, nbr):
         """Suspended grains are carried by water only: out of the water (see AIR_FRACTION)
@@ -616,15 +722,8 @@ class SandBed:
         wvz = np.zeros(sus.size)
         water_around(sus, st.pos, st.vel, st.kind, start, nbr, self.h, self.model.px,
                      self.model.pz, wsum, top, wvz)
-        air = wsum < AIR_FRACTION * self._w_full
-        cap = np.where(air, 0.0, np.inf)
-        at_top = ~air & (st.pos[sus, 1] >= top)
-        cap[at_top] = np.maximum(wvz[at_top], 0.0)
-        vz = st.vel[sus, 1]
-        held = vz > cap
-        st.vel[sus[held], 1] = cap[held]
-        self.held_down += int(held.sum())
-        in_air[sus[air]] = True
+        self.held_down += int(_hold_in_water(sus, st.pos, st.vel, wsum, top, wvz,
+                                             AIR_FRACTION * self._w_full, in_air))
         return in_air
 
     def _surface_sites(self, occ):
@@ -694,28 +793,10 @@ class SandBed:
         half a spacing up), which made the difference from the grain 16 % high in Terzaghi's
         column (test/test_terzaghi.py: interior gradient 1.04 i_c, grain-to-two-below 1.16)."""
         st = self.model.state
-        i_up = np.zeros(idx.size)
-        done = np.zeros(idx.size, bool)
         rg = self.model.rho0 * self.g
-        # (upper, lower) sites below the grain: 1 and 3 below where the sand is deep enough,
-        # else the grain itself and 2 or 1 below
-        for lo, hi in ((1, 3), (0, 2), (0, 1)):
-            a, b = iz - lo, iz - hi
-            ok = ~done & (b >= 0)
-            upper = np.full(idx.size, -1, np.int64)
-            below = np.full(idx.size, -1, np.int64)
-            upper[ok] = site[ix[ok], a[ok]]
-            below[ok] = site[ix[ok], b[ok]]
-            ok &= (upper >= 0) & (below >= 0)
-            if rg > 0.0:
-                dh = ((st.p[below[ok]] - st.p[upper[ok]]) / rg
-                      + st.pos[below[ok], 1] - st.pos[upper[ok], 1])
-                i_up[ok] = dh / ((hi - lo) * self.dx)
-            done |= ok
-        g = self.exit_gradient[ix, iz]
-        g += (i_up - g) * min(1.0, dt / self.piping_time)
-        self.exit_gradient[ix, iz] = g
-        i_up = g
+        i_up = np.empty(idx.size)
+        _exit_gradients(idx, ix, iz, site, st.p, st.pos, rg, self.dx,
+                        min(1.0, dt / self.piping_time), self.exit_gradient, i_up)
         top = float(i_up.max()) if i_up.size else 0.0
         self.last_exit_gradient = top
         self.max_exit_gradient = max(self.max_exit_gradient, top)
@@ -762,18 +843,7 @@ class SandBed:
 
     def _fall(self, occ, site):
         st = self.model.state
-        hang = site >= 0
-        hang[:, 0] = False
-        hang[:, 1:] &= ~occ[:, :-1]
-        ix, iz = np.nonzero(hang)
-        if ix.size == 0:
-            return 0
-        i = site[ix, iz]
-        st.kind[i] = sph.SUSPENDED
-        st.vel[i] = 0.0
-        occ[ix, iz] = False
-        site[ix, iz] = -1
-        return int(ix.size)
+        return int(_fall_grains(occ, site, st.kind, st.vel))
 
     def _avalanche(self, occ, site, max_sweeps=20, window=3):
         if self._stable_occ is not None and np.array_equal(self._stable_occ, occ):
