@@ -134,6 +134,11 @@ PARAMS = {p.name: p for p in [
     _p('solver.clamp_negative_pressure', '-', True,
        'Set negative PPE pressures to zero before the corrector (free-surface flows; as MPS '
        'does). Switch off for closed or periodic flows.'),
+    _p('solver.serial_below', 'particles', 5000,
+       'Below this many particles the numba passes of the step and the neighbour search run on '
+       'one thread (the same results): a parallel region costs thread wake-up and barriers that '
+       'outweigh its work at small sizes, and far more when the cores are shared; 0: always '
+       'parallel.', 0, 1000000000),
     # --- pressure solve
     _p('solver.ppe_tol', '-', 1.0e-5, 'Relative residual at which CG stops.', 1.0e-12, 1.0e-1),
     _p('solver.ppe_maxiter', '-', 300, 'Iteration limit of the PPE solve.', 1, 100000),

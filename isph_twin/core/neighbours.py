@@ -12,8 +12,12 @@ Periodicity along x (period ``px`` > 0) and along z (period ``pz`` > 0, for a do
 box) uses the minimum-image convention; a period must span at least three cells.
 """
 
+import types
+
 import numba as nb
 import numpy as np
+
+from .serial import serial_namespace
 
 
 @nb.njit(cache=True)
@@ -178,13 +182,16 @@ def _buffer(work, name, shape, dtype):
     return a
 
 
-def neighbour_list(pos, rc, px=0.0, x0=0.0, width=48, extent=None, work=None, pz=0.0, z0=0.0):
+def neighbour_list(pos, rc, px=0.0, x0=0.0, width=48, extent=None, work=None, pz=0.0, z0=0.0,
+                   serial=False):
     """Return ``(start, nbr, cell_of)`` for positions ``pos`` (N x 2), cut-off ``rc``.
 
     ``width`` is the initial per-particle capacity; it grows automatically when exceeded.
     ``work`` (a dict kept by the caller) holds scratch buffers between calls. ``px``/``x0`` and
-    ``pz``/``z0``: periods (0: not periodic) and origins of x and z.
+    ``pz``/``z0``: periods (0: not periodic) and origins of x and z. ``serial``: one thread
+    (the same list; :mod:`serial`).
     """
+    k = SERIAL if serial else _PARALLEL
     pos = np.ascontiguousarray(pos, dtype=np.float64)
     n = pos.shape[0]
     g = CellGrid(pos, rc, px, x0, extent, pz, z0)
@@ -192,21 +199,26 @@ def neighbour_list(pos, rc, px=0.0, x0=0.0, width=48, extent=None, work=None, pz
                                       float(px), float(pz))
     cnt = _buffer(work, 'cnt', (n,), np.int64)
     spos = _buffer(work, 'spos', pos.shape, np.float64)
-    _gather(pos, order, spos)
+    k._gather(pos, order, spos)
     if work is not None:
         width = max(width, work.get('width', width))
     while True:
         tmp = _buffer(work, 'tmp', (n, width), np.uint32)
-        _scan(pos, spos, cell_of, cell_start, order, g.nx, g.nz, float(px), float(pz), rc, width,
-              tmp, cnt)
+        k._scan(pos, spos, cell_of, cell_start, order, g.nx, g.nz, float(px), float(pz), rc,
+                width, tmp, cnt)
         m = int(cnt.max()) if n else 0
         if m <= width:
             break
         width = m + 8
     if work is not None:
         work['width'] = width
-    start, nbr = _compact(tmp, cnt)
+    start, nbr = k._compact(tmp, cnt)
     return start, nbr, cell_of
+
+
+# the parallel kernels of the search, and their one-thread copies (:mod:`serial`)
+_PARALLEL = types.SimpleNamespace(_gather=_gather, _scan=_scan, _compact=_compact)
+SERIAL = serial_namespace(_PARALLEL)
 
 
 def cell_order(pos, rc, px=0.0, x0=0.0, extent=None, pz=0.0, z0=0.0):

@@ -168,6 +168,7 @@ class ISPH:
         self.surface_xsph = float(cfg.solver.surface_xsph)
         self.shifting = float(cfg.solver.shifting)
         self.surface_offset = bool(cfg.solver.surface_offset)
+        self.serial_below = int(cfg.solver.serial_below)
         self.dt_fixed = float(cfg.solver.dt)
         self.cfl = float(cfg.solver.cfl)
         self.dt_max = float(cfg.solver.dt_max)
@@ -222,6 +223,9 @@ class ISPH:
         self.linv = np.zeros((n, 4))
         self.linva = np.zeros((n, 4))
         self.vhat = np.zeros((n, 2))
+        self.vstar = np.zeros((n, 2))
+        self.plin = np.zeros(n)
+        self.pbound = np.zeros(n)
         self.kcoef = np.ones(n)
         self.res_a = np.zeros(n)
         self.res_b = np.zeros(n)
@@ -239,7 +243,7 @@ class ISPH:
     # ------------------------------------------------------------------ time step limits
     def dt_limits(self):
         """Stable-step limits [s]: advective CFL, viscous and body force."""
-        vmax = sph.max_speed(self.state.vel, self.state.kind)
+        vmax = self.kernels.max_speed(self.state.vel, self.state.kind)
         lim = {}
         lim['cfl'] = self.cfl * self.h / vmax if vmax > 0 else math.inf
         lim['viscous'] = 0.125 * self.h ** 2 / self.nu if self.nu > 0 else math.inf
@@ -354,33 +358,42 @@ class ISPH:
         self._missing_normals = None
         self.ppe.invalidate()
 
+    @property
+    def kernels(self):
+        """The numba passes for the current size: :mod:`sph` itself, or below
+        ``solver.serial_below`` particles its one-thread copies (``sph.SERIAL``, the same
+        results)."""
+        return sph.SERIAL if self.state.n < self.serial_below else sph
+
     def step(self, dt=None):
         st = self.state
+        k = self.kernels
         tm = {}
         t0 = time.perf_counter()
         if self.ppe.needs_rebuild:
             self._reorder()
         start, nbr, _ = neighbours.neighbour_list(st.pos, self.rc, self.px, self.x0,
                                                   extent=self.bounds, work=self._nl_work,
-                                                  pz=self.pz, z0=self.z0)
+                                                  pz=self.pz, z0=self.z0,
+                                                  serial=k is sph.SERIAL)
         t1 = time.perf_counter()
         tm['neighbours'] = t1 - t0
         if self.zones.shape[0] or (self.sand_eps < 1.0 and np.any(st.kind == sph.SAND)):
-            sph.porous_update(st.pos, st.kind, self.zones, self.nu, self.ergun_a, self.ergun_b,
-                              st.eps, self.res_a, self.res_b, self.sand_eps, self.sand_d)
+            k.porous_update(st.pos, st.kind, self.zones, self.nu, self.ergun_a, self.ergun_b,
+                            st.eps, self.res_a, self.res_b, self.sand_eps, self.sand_d)
         self._start, self._nbr = start, nbr
         self._normals(start, nbr)
-        sph.density_pass(st.pos, st.vel, st.kind, st.mass, self.nrm, start, nbr, self.h,
-                         self.dx, self.px, self.rho0, self.eta2, self.noslip, st.rho,
-                         self.numden, self.nfluid, self.lapv, self.linv, self.linva, self.pz)
+        k.density_pass(st.pos, st.vel, st.kind, st.mass, self.nrm, start, nbr, self.h,
+                       self.dx, self.px, self.rho0, self.eta2, self.noslip, st.rho,
+                       self.numden, self.nfluid, self.lapv, self.linv, self.linva, self.pz)
         warnings = []
         self._dt_over = ()
         if dt is None:
             dt, _, warnings = self.choose_dt()
-        sph.predictor(st.kind, st.vel, self.lapv, st.eps, self.res_a, self.res_b, self.nu,
-                      self.gamma_p, self.gx, self.gz, dt, self.vhat, self.kcoef)
-        n_surf = sph.classify(st.kind, self.numden, self.nfluid, self.n0, self.beta,
-                              self.status)
+        k.predictor(st.kind, st.vel, self.lapv, st.eps, self.res_a, self.res_b, self.nu,
+                    self.gamma_p, self.gx, self.gz, dt, self.vhat, self.kcoef)
+        n_surf = k.classify(st.kind, self.numden, self.nfluid, self.n0, self.beta,
+                            self.status)
         for x0, x1, z0, z1 in self.no_surface:
             inside = ((self.status == sph.DIRICHLET) & (st.pos[:, 0] > x0)
                       & (st.pos[:, 0] < x1) & (st.pos[:, 1] > z0) & (st.pos[:, 1] < z1))
@@ -396,10 +409,10 @@ class ISPH:
         data = np.empty(nnz)
         pdir = self._surface_pressure()
         plin, vpred, pbound = self._split_gravity(dt, pdir)
-        sph.assemble_ppe(st.pos, st.kind, st.mass, start, nbr, self.status, vpred,
-                         self.kcoef, self.numden, st.eps, self.nrm, self.h, self.px, self.rho0,
-                         self.n0, self.eta2, self.alpha, dt, self.dref, indptr, indices, data,
-                         self.rhs, self.div, pbound, self.pz)
+        k.assemble_ppe(st.pos, st.kind, st.mass, start, nbr, self.status, vpred,
+                       self.kcoef, self.numden, st.eps, self.nrm, self.h, self.px, self.rho0,
+                       self.n0, self.eta2, self.alpha, dt, self.dref, indptr, indices, data,
+                       self.rhs, self.div, pbound, self.pz)
         A = sp.csr_matrix((data, indices, indptr), shape=(n, n))
         A.eliminate_zeros()
         b = self.rhs
@@ -419,32 +432,32 @@ class ISPH:
         if self.clamp:
             np.maximum(p, 0.0, out=p)
         st.p[:] = p
-        sph.corrector(st.pos, st.kind, st.mass, start, nbr, self.status, st.p, self.vhat,
-                      self.kcoef, self.linv, self.linva, self.nrm, self.h, self.px, self.rho0,
-                      dt, st.vel, self.gradp, plin, *self._split_force(), self.pz)
-        sph.wall_pressure(st.pos, st.kind, start, nbr, self.status, p, self.h, self.px,
-                          self.rho0, self.gx, self.gz, st.p, self.pz)
+        k.corrector(st.pos, st.kind, st.mass, start, nbr, self.status, st.p, self.vhat,
+                    self.kcoef, self.linv, self.linva, self.nrm, self.h, self.px, self.rho0,
+                    dt, st.vel, self.gradp, plin, *self._split_force(), self.pz)
+        k.wall_pressure(st.pos, st.kind, start, nbr, self.status, p, self.h, self.px,
+                        self.rho0, self.gx, self.gz, st.p, self.pz)
         if self.surface_xsph > 0.0:
-            sph.surface_xsph(st.pos, st.vel, st.kind, st.mass, start, nbr, self.status, self.h,
-                             self.px, self.rho0, self.surface_xsph, self.pz)
-        sph.advect(st.pos, st.vel, st.kind, dt, self.px, self.x0, self.pz, self.z0)
+            k.surface_xsph(st.pos, st.vel, st.kind, st.mass, start, nbr, self.status, self.h,
+                           self.px, self.rho0, self.surface_xsph, self.pz)
+        k.advect(st.pos, st.vel, st.kind, dt, self.px, self.x0, self.pz, self.z0)
         if self.shifting > 0.0:
-            sph.shift_particles(st.pos, st.vel, st.kind, st.mass, start, nbr, self.status, self.h,
-                                self.px, self.x0, self.rho0, dt, self.shifting, self.dx,
-                                self.shift, self.pz, self.z0)
+            k.shift_particles(st.pos, st.vel, st.kind, st.mass, start, nbr, self.status, self.h,
+                              self.px, self.x0, self.rho0, dt, self.shifting, self.dx,
+                              self.shift, self.pz, self.z0)
         # the guard tests the walls' geometric faces only: the normal estimated from the water
         # for a particle on a convex corner's diagonal (solid_box gives those none) is fine for
         # the Neumann condition but would put water passing beside the corner "behind" it
-        guarded, crossed = sph.wall_guard(st.pos, st.vel, st.kind, start, nbr, st.normal,
-                                          self.dx, 0.25 * self.dx, self.px, self.pz)
+        guarded, crossed = k.wall_guard(st.pos, st.vel, st.kind, start, nbr, st.normal,
+                                        self.dx, 0.25 * self.dx, self.px, self.pz)
         if crossed:
             warnings.append(f'{crossed} particle(s) had crossed a wall face; the wall guard '
                             'moved them back')
         elif guarded:
             warnings.append(f'wall guard moved {guarded} particles back in front of a wall')
         if self.has_bed:
-            self.bed_guarded = sph.bed_guard(st.pos, st.vel, st.kind, start, nbr,
-                                             self.bed_gap * self.dx, self.px, self.pz)
+            self.bed_guarded = k.bed_guard(st.pos, st.vel, st.kind, start, nbr,
+                                           self.bed_gap * self.dx, self.px, self.pz)
         st.t += dt
         st.step += 1
         self._check(res)
@@ -478,10 +491,10 @@ class ISPH:
         gx, gz = self._split_force()
         if gx == 0.0 and gz == 0.0:
             return self._pdir_zero, self.vhat, pdir
-        plin = self.rho0 * (gx * st.pos[:, 0] + gz * st.pos[:, 1])
-        mobile = (st.kind != sph.WALL)[:, None]
-        vstar = np.where(mobile, self.vhat - dt * self.kcoef[:, None] * np.array([gx, gz]), 0.0)
-        return plin, vstar, pdir - plin
+        plin, vstar, pbound = self.plin, self.vstar, self.pbound
+        self.kernels.split_gravity(st.pos, st.kind, self.vhat, self.kcoef, self.rho0, gx, gz, dt,
+                                   pdir, plin, vstar, pbound)
+        return plin, vstar, pbound
 
     def _split_force(self):
         """The body force (gx, gz) whose potential :meth:`_split_gravity` takes out of the
@@ -492,14 +505,15 @@ class ISPH:
         """Wall normals: the static ones of the geometry; estimated from the water for walls
         built without them."""
         st = self.state
-        missing = self._missing_normals
-        if missing is None:
+        k = self.kernels
+        if self._missing_normals is None:
             # walls are static: the mask only changes when particles are re-ordered or resized
-            missing = self._missing_normals = (
-                (st.kind == sph.WALL) & ~st.normal.any(axis=1))
-        if missing.any():
-            sph.wall_normals(st.pos, st.kind, start, nbr, self.h, self.px, self.nrm, self.pz)
-            self.nrm[~missing] = st.normal[~missing]
+            missing = (st.kind == sph.WALL) & ~st.normal.any(axis=1)
+            self._missing_normals = (missing, bool(missing.any()))
+        missing, any_missing = self._missing_normals
+        if any_missing:
+            k.fill_normals(st.pos, st.kind, start, nbr, self.h, self.px, st.normal, missing,
+                           self.nrm, self.pz)
         else:
             self.nrm[:] = st.normal
 
@@ -513,9 +527,10 @@ class ISPH:
             pdir = self._pdir_zero
         else:
             st = self.state
-            sph.surface_pressure(st.pos, st.kind, st.mass, self._start, self._nbr, self.status,
-                                 self.h, self.px, self.rho0, abs(self.gz), self.dx, self.gradc,
-                                 self.pdir, self.pz)
+            self.kernels.surface_pressure(st.pos, st.kind, st.mass, self._start, self._nbr,
+                                          self.status, self.h, self.px, self.rho0,
+                                          abs(self.gz), self.dx, self.gradc, self.pdir,
+                                          self.pz)
             pdir = self.pdir
         if self.reservoirs:
             st = self.state

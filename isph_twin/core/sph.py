@@ -39,6 +39,7 @@ velocity and a slip wall is left out (no shear).
 """
 
 import math
+import sys
 
 import numba as nb
 import numpy as np
@@ -46,6 +47,7 @@ import numpy as np
 from .kernel import gradw_factor
 from .kernel import w_and_gradw
 from .kernel import w_c2
+from .serial import serial_namespace
 
 # particle kinds
 FLUID = 0
@@ -302,30 +304,65 @@ def classify(kind, numden, nfluid, n0, beta, status):
     return nd
 
 
+@nb.njit(cache=True, inline='always')
+def _wall_normal(i, pos, kind, start, nbr, h, periodic, px, pz, nrm):
+    """nrm[i] of :func:`wall_normals`."""
+    nx = 0.0
+    nz = 0.0
+    if not _in_ppe(kind[i]):
+        for s in range(start[i], start[i + 1]):
+            j = nbr[s]
+            if not _in_ppe(kind[j]):
+                continue
+            dx, dz = _sep(pos[i, 0], pos[i, 1], pos, j, periodic, px, pz)
+            w = w_c2(math.sqrt(dx * dx + dz * dz), h)
+            nx += w * dx
+            nz += w * dz
+        a = math.sqrt(nx * nx + nz * nz)
+        if a > 0.0:
+            nx /= a
+            nz /= a
+    nrm[i, 0] = nx
+    nrm[i, 1] = nz
+
+
 @nb.njit(cache=True, parallel=True)
 def wall_normals(pos, kind, start, nbr, h, px, nrm, pz=0.0):
     """Unit normal of each wall particle pointing from the water into the wall,
     n_w ~ sum_f (r_w - r_f) W_wf over its fluid neighbours (zero where it has none)."""
-    n = pos.shape[0]
     periodic = px > 0.0 or pz > 0.0
-    for i in nb.prange(n):
-        nx = 0.0
-        nz = 0.0
-        if not _in_ppe(kind[i]):
-            for s in range(start[i], start[i + 1]):
-                j = nbr[s]
-                if not _in_ppe(kind[j]):
-                    continue
-                dx, dz = _sep(pos[i, 0], pos[i, 1], pos, j, periodic, px, pz)
-                w = w_c2(math.sqrt(dx * dx + dz * dz), h)
-                nx += w * dx
-                nz += w * dz
-            a = math.sqrt(nx * nx + nz * nz)
-            if a > 0.0:
-                nx /= a
-                nz /= a
-        nrm[i, 0] = nx
-        nrm[i, 1] = nz
+    for i in nb.prange(pos.shape[0]):
+        _wall_normal(i, pos, kind, start, nbr, h, periodic, px, pz, nrm)
+
+
+@nb.njit(cache=True, parallel=True)
+def fill_normals(pos, kind, start, nbr, h, px, normal, missing, nrm, pz=0.0):
+    """nrm = the static normals ``normal``, and where ``missing`` (walls built without one)
+    the :func:`wall_normals` estimate from the water (one pass, no temporaries)."""
+    periodic = px > 0.0 or pz > 0.0
+    for i in nb.prange(pos.shape[0]):
+        if missing[i]:
+            _wall_normal(i, pos, kind, start, nbr, h, periodic, px, pz, nrm)
+        else:
+            nrm[i, 0] = normal[i, 0]
+            nrm[i, 1] = normal[i, 1]
+
+
+@nb.njit(cache=True, parallel=True)
+def split_gravity(pos, kind, vhat, kcoef, rho0, gx, gz, dt, pdir, plin, vstar, pbound):
+    """The linear body-force potential P_g = rho0 (gx x + gz z) (``plin``), the predicted
+    velocity without its gradient v* = vhat - dt k g (0 on walls, ``vstar``) and the
+    Dirichlet values of P - P_g (``pbound``) (:meth:`ISPH._split_gravity`)."""
+    for i in nb.prange(pos.shape[0]):
+        pl = rho0 * (gx * pos[i, 0] + gz * pos[i, 1])
+        plin[i] = pl
+        pbound[i] = pdir[i] - pl
+        if kind[i] != WALL:
+            vstar[i, 0] = vhat[i, 0] - dt * kcoef[i] * gx
+            vstar[i, 1] = vhat[i, 1] - dt * kcoef[i] * gz
+        else:
+            vstar[i, 0] = 0.0
+            vstar[i, 1] = 0.0
 
 
 @nb.njit(cache=True, inline='always')
@@ -805,3 +842,8 @@ def surface_xsph(pos, vel, kind, mass, start, nbr, status, h, px, rho0, eps_x, p
     for i in nb.prange(n):
         vel[i, 0] += dv[i, 0]
         vel[i, 1] += dv[i, 1]
+
+
+# one-thread copies of the parallel kernels above, same names (ISPH uses them below
+# solver.serial_below particles; :mod:`serial`)
+SERIAL = serial_namespace(sys.modules[__name__])
