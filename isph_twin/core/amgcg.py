@@ -329,10 +329,78 @@ def _spd_inverse(a):
     return scipy.linalg.cho_solve(c, np.eye(a.shape[0]), check_finite=False)
 
 
+@nb.njit(cache=True)
+def _compact_csr(indptr, indices, data):
+    """CSR without its explicit zeros (as scipy's eliminate_zeros), with uint64 row pointers
+    and uint32 column indices, the diagonal, and whether every entry is finite."""
+    n = indptr.shape[0] - 1
+    ip = np.empty(n + 1, np.uint64)
+    ix = np.empty(indptr[n], np.uint32)
+    dv = np.empty(indptr[n])
+    diag = np.zeros(n)
+    finite = True
+    m = 0
+    ip[0] = 0
+    for i in range(n):
+        for e in range(indptr[i], indptr[i + 1]):
+            v = data[e]
+            if v != 0.0:
+                j = indices[e]
+                ix[m] = j
+                dv[m] = v
+                m += 1
+                if j == i:
+                    diag[i] += v
+                if not np.isfinite(v):
+                    finite = False
+        ip[i + 1] = m
+    return ip, ix[:m], dv[:m], diag, finite
+
+
+class CSRArrays:
+    """A square sparse matrix in the arrays the numba CG reads: CSR with uint64 row pointers
+    ``indptr``, uint32 column indices ``indices``, values ``data`` (no explicit zeros), its
+    ``diag``onal and ``finite`` (all entries finite). Built from the PPE assembly by
+    :meth:`compact`, one pass and no scipy overhead per step; :meth:`scipy` is the same matrix
+    as scipy CSR (int32 indices), for the multigrid setup and the other methods."""
+
+    def __init__(self, indptr, indices, data, diag, finite):
+        self.indptr, self.indices, self.data = indptr, indices, data
+        self.diag, self.finite = diag, bool(finite)
+        n = diag.shape[0]
+        self.shape = (n, n)
+        self._csr = None
+
+    @classmethod
+    def compact(cls, indptr, indices, data):
+        """From CSR arrays with explicit zeros (the assembly's pattern)."""
+        return cls(*_compact_csr(indptr, indices, data))
+
+    @property
+    def nnz(self):
+        return int(self.indices.shape[0])
+
+    def diagonal(self):
+        return self.diag
+
+    def copy(self):
+        """An independent copy, as scipy CSR (what a caller that keeps the matrix needs)."""
+        return self.scipy().copy()
+
+    def scipy(self):
+        """The matrix as ``scipy.sparse.csr_matrix`` with int32 indices (built once)."""
+        if self._csr is None:
+            self._csr = sp.csr_matrix((self.data, self.indices.astype(np.int32),
+                                       self.indptr.astype(np.int32)), shape=self.shape)
+        return self._csr
+
+
 class AMGCG:
     """Setup once (pyamg RS hierarchy), then :meth:`solve` with the current finest matrix."""
 
     def __init__(self, A, omega=2.0 / 3.0, nu=1, max_coarse=300):
+        if isinstance(A, CSRArrays):
+            A = A.scipy()
         ml = pyamg.ruge_stuben_solver(sp.csr_matrix(A), max_coarse=max_coarse)
         lv = ml.levels
         self.nlev = len(lv)
@@ -381,9 +449,13 @@ class AMGCG:
         n = A.shape[0]
         if n != self.nsz[0]:
             raise ValueError(f'matrix size {n} differs from the hierarchy ({self.nsz[0]})')
+        if isinstance(A, CSRArrays):
+            ip, ix = A.indptr, A.indices
+        else:
+            ip, ix = A.indptr.astype(np.uint64), A.indices.astype(np.uint32)
         self.dinv[:n] = 1.0 / A.diagonal()
         x = np.array(x0, dtype=np.float64, copy=True)
-        it, res = _pcg(A.indptr.astype(np.uint64), A.indices.astype(np.uint32), A.data,
+        it, res = _pcg(ip, ix, A.data,
                        np.ascontiguousarray(b, dtype=np.float64), x, float(tol), int(maxiter),
                        self.nlev, self.nsz, self.noff, *self.c_pack, *self.p_pack,
                        *self.r_pack, self.dinv, self.cinv, self.omega, self.nu)

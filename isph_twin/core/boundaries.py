@@ -1,5 +1,5 @@
 """Open boundaries: an inlet that feeds water at a prescribed velocity, an outlet that takes it
-out. Plain numpy on the solver's state; the cases drive them between steps.
+out. Numpy and numba on the solver's state; the cases drive them between steps.
 
 Inlet (velocity inlet with a buffer, as in SPH open-boundary practice, e.g. Lastiwka, Basa &
 Quinlan 2009, Int. J. Numer. Methods Fluids 61, 709, in a simplified form): a rectangular buffer
@@ -13,6 +13,7 @@ Outlet: mobile particles that cross a line (or leave a box) are removed.
 
 import math
 
+import numba as nb
 import numpy as np
 
 from . import sph
@@ -73,7 +74,8 @@ class Inlet:
         w dt, release those that crossed the edge as water, advance the newest row and add rows
         at the upstream edge as they are due. Returns the number of particles added."""
         st = model.state
-        _kinematic(st, self.in_buffer, 0.0, self.w, dt)
+        lo, hi = sorted((self.z_far, self.z_edge))
+        _kinematic(st, (self.x0, self.x1, True, lo, hi), 0.0, self.w, dt)
         if self._row_z is None:
             self._row_z = self.z_far + 0.5 * self.sign * self.dx
         self._row_z += self.w * dt
@@ -156,7 +158,8 @@ class CrestInlet:
         if self.rows == 0:
             return 0
         st = model.state
-        _kinematic(st, self.in_buffer, self.u, 0.0, dt)
+        _kinematic(st, (self.x_far, self.x_edge, False, self.z0, self.z0 + self.rows * self.dx),
+                   self.u, 0.0, dt)
         self._col_x += self.u * dt
         added = 0
         zs = self.z0 + (np.arange(self.rows) + 0.5) * self.dx
@@ -174,20 +177,36 @@ class CrestInlet:
         return added
 
 
-def _kinematic(st, in_buffer, u, w, dt):
+def _kinematic(st, box, u, w, dt):
     """Feed rows move rigidly at (u, w): INLET particles are displaced by (u, w) dt (the
     solver does not advect them, so their spacing stays exact); water that sits in the buffer
-    joins the feed; feed particles that left the buffer are released as water with the feed
-    velocity."""
-    feed = st.kind == sph.INLET
-    st.pos[feed, 0] += u * dt
-    st.pos[feed, 1] += w * dt
-    inside = in_buffer(st.pos)
-    st.kind[(st.kind == sph.FLUID) & inside] = sph.INLET
-    st.kind[(st.kind == sph.INLET) & ~inside] = sph.FLUID
-    now = (st.kind == sph.INLET) | (feed & ~inside)
-    st.vel[now, 0] = u
-    st.vel[now, 1] = w
+    ``box`` (:func:`_kinematic_pass`) joins the feed; feed particles that left the buffer are
+    released as water with the feed velocity."""
+    _kinematic_pass(st.pos, st.vel, st.kind, float(u), float(w), float(dt), *box)
+
+
+@nb.njit(cache=True)
+def _kinematic_pass(pos, vel, kind, u, w, dt, x_lo, x_hi, x_hi_closed, z_lo, z_hi):
+    """One pass of :func:`_kinematic` over the particles; the buffer is x_lo <= x < x_hi
+    (<= with ``x_hi_closed``), z_lo <= z < z_hi."""
+    udt = u * dt
+    wdt = w * dt
+    for i in range(pos.shape[0]):
+        feed = kind[i] == sph.INLET
+        if feed:
+            pos[i, 0] += udt
+            pos[i, 1] += wdt
+        x = pos[i, 0]
+        z = pos[i, 1]
+        inside = (x >= x_lo and (x <= x_hi if x_hi_closed else x < x_hi) and z >= z_lo
+                  and z < z_hi)
+        if kind[i] == sph.FLUID and inside:
+            kind[i] = sph.INLET
+        elif kind[i] == sph.INLET and not inside:
+            kind[i] = sph.FLUID
+        if kind[i] == sph.INLET or (feed and not inside):
+            vel[i, 0] = u
+            vel[i, 1] = w
 
 
 def _occupied(pos, kind, targets, r):
@@ -250,6 +269,8 @@ def remove_outside_counted(model, x0, x1, z0, z1):
     """Outlet for scour cases: remove water and suspended sand outside the box; returns
     (water removed, sand removed)."""
     st = model.state
+    if not _any_outside(st.pos, st.kind, float(x0), float(x1), float(z0), float(z1)):
+        return 0, 0                           # the usual case: one pass, no temporaries
     x, z = st.pos[:, 0], st.pos[:, 1]
     mob = (st.kind == sph.FLUID) | (st.kind == sph.SUSPENDED)
     out = mob & ((x < x0) | (x > x1) | (z < z0) | (z > z1))
@@ -257,3 +278,17 @@ def remove_outside_counted(model, x0, x1, z0, z1):
     n = int(np.count_nonzero(out))
     model.remove_particles(out)
     return n - n_sand, n_sand
+
+
+@nb.njit(cache=True)
+def _any_outside(pos, kind, x0, x1, z0, z1):
+    """Is any water or suspended-sand particle outside the box [x0, x1] x [z0, z1]?"""
+    for i in range(pos.shape[0]):
+        k = kind[i]
+        if k != sph.FLUID and k != sph.SUSPENDED:
+            continue
+        x = pos[i, 0]
+        z = pos[i, 1]
+        if x < x0 or x > x1 or z < z0 or z > z1:
+            return True
+    return False

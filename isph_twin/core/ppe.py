@@ -18,6 +18,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .amgcg import AMGCG
+from .amgcg import CSRArrays
 
 
 class PressureSolver:
@@ -150,11 +151,18 @@ class PressureSolver:
         return x, count[0], res
 
     def solve(self, A, b, x0):
-        """Return ``(x, iterations, relative residual, did_setup)``."""
-        if not sp.isspmatrix_csr(A) and not isinstance(A, sp.csr_array):
-            A = sp.csr_matrix(A)
+        """Return ``(x, iterations, relative residual, did_setup)``. ``A``: scipy sparse, or
+        :class:`CSRArrays` (the solver's per-step matrix)."""
+        if isinstance(A, CSRArrays):
+            finite = A.finite
+            if self.method != 'rs_numba':
+                A = A.scipy()
+        else:
+            if not sp.isspmatrix_csr(A) and not isinstance(A, sp.csr_array):
+                A = sp.csr_matrix(A)
+            finite = np.isfinite(A.data).all()
         nb = float(np.linalg.norm(b))
-        if not (np.isfinite(nb) and np.isfinite(A.data).all()):
+        if not (np.isfinite(nb) and finite):
             return np.full_like(b, np.nan), 0, float('nan'), False
         did_setup = False
         if self.needs_rebuild:

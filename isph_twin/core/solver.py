@@ -33,6 +33,7 @@ from . import sph
 from .kernel import gradw_factor_np
 from .kernel import lattice_number_density
 from .kernel import SUPPORT
+from .amgcg import CSRArrays
 from .ppe import PressureSolver
 
 
@@ -413,15 +414,18 @@ class ISPH:
                        self.kcoef, self.numden, st.eps, self.nrm, self.h, self.px, self.rho0,
                        self.n0, self.eta2, self.alpha, dt, self.dref, indptr, indices, data,
                        self.rhs, self.div, pbound, self.pz)
-        A = sp.csr_matrix((data, indices, indptr), shape=(n, n))
-        A.eliminate_zeros()
         b = self.rhs
         if n_surf == 0:
             # closed or periodic domain: pressure defined up to a constant; pin it weakly
+            A = sp.csr_matrix((data, indices, indptr), shape=(n, n))
+            A.eliminate_zeros()
             active = self.status == sph.ACTIVE
             b = b.copy()
             b[active] -= b[active].mean()
             A = A + sp.diags(np.where(active, 1e-8 * self.dref, 0.0), format='csr')
+        else:
+            # explicit zeros dropped in one pass, in the arrays the numba CG reads
+            A = CSRArrays.compact(indptr, indices, data)
         t2 = time.perf_counter()
         tm['assembly'] = t2 - t1
         x0 = np.where(self.status == sph.ACTIVE, st.p - plin, 0.0)
