@@ -274,26 +274,69 @@ def _pack(mats):
     return ip, ix, dv, po, eo
 
 
-def _unpack(pack, k, rows, cols):
-    """Matrix ``k`` of a :func:`_pack` as CSR of shape (rows, cols)."""
-    ip, ix, dv, po, eo = pack
-    indptr = ip[po[k]:po[k] + rows + 1].astype(np.int64)
-    nnz = int(indptr[-1])
-    return sp.csr_matrix((dv[eo[k]:eo[k] + nnz], ix[eo[k]:eo[k] + nnz].astype(np.int64), indptr),
-                         shape=(int(rows), int(cols)))
-
-
-def _replace_first(pack, m):
-    """The :func:`_pack` ``pack`` with its first matrix replaced by CSR ``m`` (the others'
-    arrays are reused as they are)."""
+def _replace_first_arrays(pack, ip0, ix0, dv0):
+    """The :func:`_pack` ``pack`` with its first matrix replaced by the CSR arrays ``ip0``
+    (uint64), ``ix0`` (uint32), ``dv0`` (the others' arrays are reused as they are)."""
     ip, ix, dv, po, eo = pack
     n_ip, n_nz = (int(po[1]), int(eo[1])) if po.size > 1 else (ip.size, ix.size)
-    ip = np.concatenate([m.indptr.astype(np.uint64), ip[n_ip:]])
-    ix = np.concatenate([m.indices.astype(np.uint32), ix[n_nz:]])
-    dv = np.concatenate([m.data.astype(np.float64), dv[n_nz:]])
-    po = np.concatenate([[0], po[1:] - n_ip + m.indptr.size]).astype(np.int64)
-    eo = np.concatenate([[0], eo[1:] - n_nz + m.nnz]).astype(np.int64)
+    ip = np.concatenate([ip0, ip[n_ip:]])
+    ix = np.concatenate([ix0, ix[n_nz:]])
+    dv = np.concatenate([dv0, dv[n_nz:]])
+    po = np.concatenate([[0], po[1:] - n_ip + ip0.size]).astype(np.int64)
+    eo = np.concatenate([[0], eo[1:] - n_nz + ix0.size]).astype(np.int64)
     return ip, ix, dv, po, eo
+
+
+@nb.njit(cache=True)
+def _select_rows(ip, ix, dv, keep, added):
+    """Rows ``keep`` (in that order) of the first matrix of a pack (CSR arrays starting at
+    offset 0), then ``added`` empty rows: (indptr, indices, data), entries in their order."""
+    ip = ip.astype(np.int64)
+    m = keep.shape[0]
+    out_ip = np.empty(m + added + 1, np.int64)
+    out_ip[0] = 0
+    nnz = 0
+    for r in range(m):
+        i = keep[r]
+        nnz += ip[i + 1] - ip[i]
+        out_ip[r + 1] = nnz
+    for r in range(m, m + added):
+        out_ip[r + 1] = nnz
+    out_ix = np.empty(nnz, np.uint32)
+    out_dv = np.empty(nnz)
+    for r in range(m):
+        i = keep[r]
+        o = out_ip[r]
+        for e in range(ip[i], ip[i + 1]):
+            out_ix[o] = ix[e]
+            out_dv[o] = dv[e]
+            o += 1
+    return out_ip.astype(np.uint64), out_ix, out_dv
+
+
+@nb.njit(cache=True)
+def _transpose(ip, ix, dv, ncol):
+    """CSR of the transpose of CSR (ip, ix, dv) with ``ncol`` columns; each row's entries in
+    increasing column order of the original (as scipy's conversion gives them)."""
+    ip = ip.astype(np.int64)
+    n = ip.shape[0] - 1
+    nnz = ix.shape[0]
+    out_ip = np.zeros(ncol + 1, np.int64)
+    for e in range(nnz):
+        out_ip[ix[e] + 1] += 1
+    for c in range(ncol):
+        out_ip[c + 1] += out_ip[c]
+    fill = out_ip[:-1].copy()
+    out_ix = np.empty(nnz, np.uint32)
+    out_dv = np.empty(nnz)
+    for i in range(n):
+        for e in range(ip[i], ip[i + 1]):
+            c = ix[e]
+            o = fill[c]
+            out_ix[o] = i
+            out_dv[o] = dv[e]
+            fill[c] = o + 1
+    return out_ip.astype(np.uint64), out_ix, out_dv
 
 
 def _coarse_inverse(A):
@@ -429,18 +472,17 @@ class AMGCG:
         nothing, when there is no coarse level to keep (the only level is the dense one)."""
         if self.nlev < 2:
             return False
-        keep = np.asarray(keep, np.int64)
-        P0 = _unpack(self.p_pack, 0, self.nsz[0], self.nsz[1])[keep]
-        if added:
-            P0 = sp.vstack([P0, sp.csr_matrix((int(added), P0.shape[1]))], format='csr')
-        P0 = sp.csr_matrix(P0)
+        keep = np.ascontiguousarray(keep, np.int64)
+        ip, ix, dv, po, eo = self.p_pack
+        p0 = _select_rows(ip, ix, dv, keep, int(added))
+        r0 = _transpose(*p0, int(self.nsz[1]))
         n_old = int(self.nsz[0])
         self.nsz = self.nsz.copy()
         self.nsz[0] = keep.size + int(added)
         self.noff = np.concatenate([[0], np.cumsum(self.nsz)[:-1]]).astype(np.int64)
         self.dinv = np.concatenate([np.zeros(self.nsz[0]), self.dinv[n_old:]])
-        self.p_pack = _replace_first(self.p_pack, P0)
-        self.r_pack = _replace_first(self.r_pack, sp.csr_matrix(P0.T))
+        self.p_pack = _replace_first_arrays(self.p_pack, *p0)
+        self.r_pack = _replace_first_arrays(self.r_pack, *r0)
         return True
 
     def solve(self, A, b, x0, tol, maxiter):
