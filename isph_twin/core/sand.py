@@ -76,6 +76,7 @@ from .kernel import w_c2
 from .kernel import w_c2_np
 from .scour import critical_velocity
 from .scour import fall_velocity
+from .scour import u_bc
 from .statedict import scalar_vars
 
 # a suspended grain whose water neighbours weigh less than this fraction of a full kernel
@@ -380,6 +381,204 @@ def _exit_gradients(idx, ix, iz, site, p, pos, rg, dx, relax, exit_gradient, out
 
 
 @nb.njit(cache=True)
+def _normals_at(occ, ix, iz, kx, kz, v):
+    """Outward unit normal (nx, nz) and slope theta = atan2(|nx|, nz) at the sites (ix, iz)
+    from the smoothed gradient (:func:`_smoothed_gradient`); (0, 1) where it vanishes."""
+    gx, gz = _smoothed_gradient(occ, ix, iz, kx, kz, v)
+    m = ix.shape[0]
+    nrm = np.empty((m, 2))
+    theta = np.empty(m)
+    for k in range(m):
+        ax = -gx[k]
+        az = -gz[k]
+        a = math.hypot(ax, az)
+        if a < 1e-12:
+            nx = 0.0
+            nz = 1.0
+        else:
+            nx = ax / a
+            nz = az / a
+        nrm[k, 0] = nx
+        nrm[k, 1] = nz
+        theta[k] = math.atan2(abs(nx), nz)
+    return nrm, theta
+
+
+@nb.njit(cache=True, inline='always')
+def _threshold_one(nx, nz, ux, uz, theta, crit):
+    """(|u_t|, u_bc) of :meth:`SandBed._threshold` for one site; ``crit`` the
+    :func:`critical_velocity` parameters (mu_f, d, rho_sp, rho_l, g, eps_s, c_d, c_l, a2, a3)."""
+    tx = nz
+    tz = -nx
+    down = 1.0 if tz <= 0.0 else -1.0
+    ut = ux * tx + uz * tz
+    th = theta if ut * down >= 0.0 else -theta
+    return abs(ut), u_bc(th, crit[0], crit[1], crit[2], crit[3], crit[4], crit[5], crit[6],
+                         crit[7], crit[8], crit[9])
+
+
+@nb.njit(cache=True)
+def _detach_grains(occ, blocked, site, pos, vel, kind, start, nbr, h, kx, kz, v, crit,
+                   instant, pick, pick_rate, dt, exit_gradient, p, rg, dx, relax, piping,
+                   i_crit, r2_entrain, z_ref, z_rough):
+    """The detachment of :meth:`SandBed._detach` (see the module docstring, 4.): surface
+    grains of the bed (sand sites with a free neighbour above, left or right; blocked sites
+    count as bed) whose tangential near-bed velocity exceeds u_bc accumulate pick-up and go
+    when it reaches 1 (at once with ``instant``), or at once by piping; each becomes
+    suspended with the near-bed velocity and trades places with the water particle one
+    spacing out along the normal (within sqrt(``r2_entrain``)), taking its velocity. u_bc
+    holds at ``z_ref`` above the bed and is carried to the sample's height by the log law
+    (roughness length ``z_rough``).
+    Returns (grains detached, of them by piping, the largest u_t/u_bc over the wet surface
+    grains (-1: none wet), the largest exit gradient (0: no surface grain), surface grains)."""
+    ncol, nrow = occ.shape
+    solid = np.empty((ncol, nrow), np.bool_)
+    for c in range(ncol):
+        for r in range(nrow):
+            solid[c, r] = occ[c, r] or blocked[c, r]
+    m = 0
+    cx = np.empty(ncol * nrow, np.int64)
+    cz = np.empty(ncol * nrow, np.int64)
+    for c in range(ncol):
+        for r in range(nrow):
+            if not solid[c, r] or site[c, r] < 0:
+                continue
+            free = r == nrow - 1 or not solid[c, r + 1]
+            free = free or (c > 0 and not solid[c - 1, r])
+            free = free or (c < ncol - 1 and not solid[c + 1, r])
+            if free:
+                cx[m] = c
+                cz[m] = r
+                m += 1
+    if m == 0:
+        return 0, 0, -1.0, 0.0, 0
+    ix = cx[:m].copy()
+    iz = cz[:m].copy()
+    nrm, theta = _normals_at(solid, ix, iz, kx, kz, v)
+    idx = np.empty(m, np.int64)
+    for k in range(m):
+        idx[k] = site[ix[k], iz[k]]
+    u = np.empty((m, 2))
+    wsum = np.empty(m)
+    zs = np.empty(m)
+    sample_velocity(idx, nrm, pos, vel, kind, start, nbr, h, u, wsum, zs)
+    i_up = np.empty(m)
+    _exit_gradients(idx, ix, iz, site, p, pos, rg, dx, relax, exit_gradient, i_up)
+    ratio = -1.0
+    top = i_up[0]
+    go = np.zeros(m, np.bool_)
+    n_piped = 0
+    for k in range(m):
+        if i_up[k] > top:
+            top = i_up[k]
+        ut, ubc = _threshold_one(nrm[k, 0], nrm[k, 1], u[k, 0], u[k, 1], theta[k], crit)
+        # the sample lies zs - dx/2 above the bed surface (half a spacing above the centre)
+        ubc /= _log_factor_one(zs[k] - 0.5 * dx, z_ref, z_rough)
+        wet = wsum[k] > 0.0
+        if wet:
+            r = ut / max(ubc, 1e-12)
+            if r > ratio:
+                ratio = r
+        above = wet and ut > ubc
+        if instant:
+            g = above
+        else:
+            # (capped where u_bc -> 0 on slopes near arctan(mu_f): such a grain goes at once)
+            excess = min((ut * ut - ubc * ubc) / max(ubc * ubc, 1e-300), 1e8) if above else 0.0
+            acc = pick[ix[k], iz[k]] + pick_rate * excess ** 1.5 * dt
+            pick[ix[k], iz[k]] = acc
+            g = acc >= 1.0
+        piped = piping and rg > 0.0 and i_up[k] >= i_crit
+        if piped:
+            n_piped += 1
+        if g or piped:
+            go[k] = True
+            pick[ix[k], iz[k]] = 0.0
+            exit_gradient[ix[k], iz[k]] = 0.0
+    n = 0
+    for k in range(m):
+        if go[k]:
+            i = idx[k]
+            kind[i] = sph.SUSPENDED
+            vel[i, 0] = u[k, 0]
+            vel[i, 1] = u[k, 1]
+            occ[ix[k], iz[k]] = False
+            site[ix[k], iz[k]] = -1
+            n += 1
+    for k in range(m):
+        if go[k]:
+            i = idx[k]
+            j, d2 = nearest_mobile(pos, kind, pos[i, 0] + dx * nrm[k, 0],
+                                   pos[i, 1] + dx * nrm[k, 1], -1, False)
+            if j >= 0 and d2 < r2_entrain:
+                x = pos[i, 0]
+                z = pos[i, 1]
+                pos[i, 0] = pos[j, 0]
+                pos[i, 1] = pos[j, 1]
+                pos[j, 0] = x
+                pos[j, 1] = z
+                vel[i, 0] = vel[j, 0]
+                vel[i, 1] = vel[j, 1]
+    return n, n_piped, ratio, top, m
+
+
+@nb.njit(cache=True)
+def _deposit_candidates(pos, vel, kind, occ, blocked, in_air, x0, z0, dx, kx, kz, v, crit,
+                        factor):
+    """The suspended grains that redeposit in :meth:`SandBed._deposit`, in index order, with
+    their sites: on the lattice, on a free site resting on sand (or the bottom), and slower
+    than u_bc of the bed there or out of the water (``in_air``), all judged on the bed as it
+    is before any of them is placed; u_bc is divided by ``factor``, the log-law factor at a
+    grain's centre (:meth:`SandBed.log_factor` at dx/2). Returns (grains, columns, rows)."""
+    ncol, nrow = occ.shape
+    n = pos.shape[0]
+    sus = np.empty(n, np.int64)
+    cx = np.empty(n, np.int64)
+    cz = np.empty(n, np.int64)
+    m = 0
+    for i in range(n):
+        if kind[i] != sph.SUSPENDED:
+            continue
+        c = np.int64(np.floor((pos[i, 0] - x0) / dx))
+        r = np.int64(np.floor((pos[i, 1] - z0) / dx))
+        if c < 0 or c >= ncol or r < 0 or r >= nrow:
+            continue
+        if occ[c, r] or blocked[c, r]:
+            continue
+        if r > 0 and not occ[c, r - 1]:
+            continue
+        sus[m] = i
+        cx[m] = c
+        cz[m] = r
+        m += 1
+    sus = sus[:m].copy()
+    ix = cx[:m].copy()
+    iz = cz[:m].copy()
+    ib = np.maximum(iz - 1, 0)
+    nrm, theta = _normals_at(occ, ix, ib, kx, kz, v)
+    keep = np.zeros(m, np.bool_)
+    k2 = 0
+    for k in range(m):
+        i = sus[k]
+        _, ubc = _threshold_one(nrm[k, 0], nrm[k, 1], vel[i, 0], vel[i, 1], theta[k], crit)
+        ubc /= factor
+        if math.hypot(vel[i, 0], vel[i, 1]) < ubc or in_air[i]:
+            keep[k] = True
+            k2 += 1
+    out = np.empty(k2, np.int64)
+    oc = np.empty(k2, np.int64)
+    orow = np.empty(k2, np.int64)
+    k2 = 0
+    for k in range(m):
+        if keep[k]:
+            out[k2] = sus[k]
+            oc[k2] = ix[k]
+            orow[k2] = iz[k]
+            k2 += 1
+    return out, oc, orow
+
+
+@nb.njit(cache=True)
 def _swap_in_nb(pos, kind, i, tx, tz, r2):
     """Put particle i on (tx, tz); the nearest moving particle (water or suspended sand, i
     left out) within ``r2`` (squared distance) takes i's old place (:meth:`SandBed._swap_in`)."""
@@ -558,6 +757,12 @@ class SandBed:
         self._kernels()
         # squared distance within which a moving particle gives way to a grain put on a site
         self._r2_swap = (0.6 * self.dx) ** 2
+        # ... and within which the water particle a detached grain is lifted to trades places
+        self._r2_entrain = (0.75 * self.dx) ** 2
+        # the critical_velocity parameters in the order of the kernels' tuple
+        c = self.crit
+        self._crit = tuple(float(c[k]) for k in ('mu_f', 'd', 'rho_sp', 'rho_l', 'g', 'eps_s',
+                                                 'c_d', 'c_l', 'a2', 'a3'))
         # the last occupancy the avalanche sweep found stable: the sweep is skipped while the
         # bed is unchanged
         self._stable_occ = None
@@ -643,19 +848,6 @@ class SandBed:
         return _smoothed_gradient(occ, np.asarray(ix, np.int64), np.asarray(iz, np.int64),
                                   self._gx, self._gz, self.dx * self.dx)
 
-    def _normal(self, occ, ix, iz):
-        """Outward unit normal and slope theta at sites."""
-        gx, gz = self._gradient(occ, ix, iz)
-        ax = -gx
-        az = -gz
-        a = np.hypot(ax, az)
-        flat = a < 1e-12
-        a[flat] = 1.0
-        nx = np.where(flat, 0.0, ax / a)
-        nz = np.where(flat, 1.0, az / a)
-        theta = np.arctan2(np.abs(nx), nz)
-        return np.column_stack([nx, nz]), theta
-
     def log_factor(self, z):
         """u(z_ref) / u(z) in the log law of a rough bed, u ~ ln(z / z0): what the velocity
         sampled at a height ``z`` above the bed surface is at the criterion's reference height
@@ -664,19 +856,6 @@ class SandBed:
             return np.ones_like(np.asarray(z, float))
         zz = np.maximum(np.asarray(z, float), 2.0 * self.z_rough)
         return math.log(self.z_ref / self.z_rough) / np.log(zz / self.z_rough)
-
-    def _threshold(self, nrm, theta, u, z=None):
-        """(|u_t|, u_bc) for the flow u along the bed, u_bc with theta when u runs down the
-        slope, -theta up. u is taken at the height ``z`` above the bed surface (default: the
-        centre of a grain on it, dx/2); u_bc, which holds at the reference height, is carried
-        to that height by the log law (:meth:`log_factor`)."""
-        tx, tz = nrm[:, 1], -nrm[:, 0]
-        down = np.where(tz <= 0.0, 1.0, -1.0)               # t or -t points downhill
-        ut = u[:, 0] * tx + u[:, 1] * tz
-        th = np.where(ut * down >= 0.0, theta, -theta)
-        if z is None:
-            z = np.full(ut.shape, 0.5 * self.dx)
-        return np.abs(ut), critical_velocity(th, **self.crit) / self.log_factor(z)
 
     # ------------------------------------------------------------------ one update
     def update(self, dt):
@@ -738,108 +917,33 @@ class SandBed:
 
     def _detach(self, occ, site, start, nbr, dt):
         st = self.model.state
-        solid = occ | self.blocked
-        surf = self._surface_sites(solid) & (site >= 0)
-        ix, iz = np.nonzero(surf)
-        if ix.size == 0:
+        n, piped, ratio, top, m = _detach_grains(
+            occ, self.blocked, site, st.pos, st.vel, st.kind, start, nbr, self.h, self._gx,
+            self._gz, self.dx * self.dx, self._crit, self.instant, self.pick, self.pick_rate,
+            dt, self.exit_gradient, st.p, self.model.rho0 * self.g, self.dx,
+            min(1.0, dt / self.piping_time), self.piping, self.i_crit, self._r2_entrain,
+            self.z_ref, self.z_rough)
+        if m == 0:
             return 0
-        nrm, theta = self._normal(solid, ix, iz)
-        idx = site[ix, iz]
-        u = np.zeros((idx.size, 2))
-        wsum = np.zeros(idx.size)
-        zs = np.zeros(idx.size)
-        sample_velocity(idx, nrm, st.pos, st.vel, st.kind, start, nbr, self.h, u, wsum, zs)
-        # the sample's height above the bed surface (half a spacing above the grain's centre)
-        ut, ubc = self._threshold(nrm, theta, u, zs - 0.5 * self.dx)
-        wet = wsum > 0.0
-        if wet.any():
-            r = float(np.max(ut[wet] / np.maximum(ubc[wet], 1e-12)))
-            self.last_ratio = r
-            self.max_ratio = max(self.max_ratio, r)
-        above = wet & (ut > ubc)
-        piped = self._piping(idx, ix, iz, site, dt)
-        if self.instant:
-            go = above
-        else:
-            # (capped where u_bc -> 0 on slopes near arctan(mu_f): such a grain goes at once)
-            excess = np.where(above, np.minimum((ut * ut - ubc * ubc)
-                                                / np.maximum(ubc * ubc, 1e-300), 1e8), 0.0)
-            acc = self.pick[ix, iz] + self.pick_rate * excess ** 1.5 * dt
-            self.pick[ix, iz] = acc
-            go = acc >= 1.0
-        go |= piped
-        self.pick[ix[go], iz[go]] = 0.0
-        self.exit_gradient[ix[go], iz[go]] = 0.0
-        self.piped += int(piped.sum())
-        if not go.any():
-            return 0
-        i = idx[go]
-        st.kind[i] = sph.SUSPENDED
-        st.vel[i] = u[go]
-        occ[ix[go], iz[go]] = False
-        site[ix[go], iz[go]] = -1
-        for k, n in zip(i, nrm[go]):
-            self._entrain(k, n)
-        return int(go.sum())
-
-    def _piping(self, idx, ix, iz, site, dt):
-        """Mask of the surface grains ``idx`` (at sites ``ix``, ``iz``) whose upward seepage
-        gradient reaches i_c (see the module docstring); records the largest gradient. The
-        gradient of the head h = P/(rho0 g) + z is taken between the sand one and three sites
-        below the grain, i = (h_3 - h_1)/(2 dx) (between the grain and the sand two or one
-        sites below it where the layer is thinner), and averaged over ``sand.piping_time`` at
-        each site (:attr:`exit_gradient`). The grain itself is left out where it can be: the
-        kernel ties its pressure to the water above it (its head is that of the bed surface,
-        half a spacing up), which made the difference from the grain 16 % high in Terzaghi's
-        column (test/test_terzaghi.py: interior gradient 1.04 i_c, grain-to-two-below 1.16)."""
-        st = self.model.state
-        rg = self.model.rho0 * self.g
-        i_up = np.empty(idx.size)
-        _exit_gradients(idx, ix, iz, site, st.p, st.pos, rg, self.dx,
-                        min(1.0, dt / self.piping_time), self.exit_gradient, i_up)
-        top = float(i_up.max()) if i_up.size else 0.0
+        if ratio >= 0.0:
+            self.last_ratio = ratio
+            self.max_ratio = max(self.max_ratio, ratio)
         self.last_exit_gradient = top
         self.max_exit_gradient = max(self.max_exit_gradient, top)
-        if not self.piping or rg <= 0.0:
-            return np.zeros(idx.size, bool)
-        return i_up >= self.i_crit
-
-    def _entrain(self, i, n):
-        """A detached grain trades places with the water particle one spacing out along the
-        bed normal, and takes its velocity: the grain is lifted into the flow, the water fills
-        the hole it leaves."""
-        st = self.model.state
-        target = st.pos[i] + self.dx * n
-        j, d2 = nearest_mobile(st.pos, st.kind, target[0], target[1], -1, False)
-        if j >= 0 and d2 < (0.75 * self.dx) ** 2:
-            pi = st.pos[i].copy()
-            st.pos[i] = st.pos[j]
-            st.pos[j] = pi
-            st.vel[i] = st.vel[j]
+        self.piped += int(piped)
+        return int(n)
 
     def _deposit(self, occ, site, in_air=None):
         st = self.model.state
-        sus = np.nonzero(st.kind == sph.SUSPENDED)[0]
-        if sus.size == 0:
-            return 0
-        ix, iz = self.site_of(st.pos[sus])
-        ok = (ix >= 0) & (ix < self.ncol) & (iz >= 0) & (iz < self.nrow)
-        sus, ix, iz = sus[ok], ix[ok], iz[ok]
-        free = ~(occ[ix, iz] | self.blocked[ix, iz])
-        below = np.where(iz > 0, occ[ix, np.maximum(iz - 1, 0)], True)
-        cand = free & below
-        if not cand.any():
-            return 0
-        sus, ix, iz = sus[cand], ix[cand], iz[cand]
-        nrm, theta = self._normal(occ, ix, np.maximum(iz - 1, 0))
-        _, ubc = self._threshold(nrm, theta, st.vel[sus])
-        speed = np.hypot(st.vel[sus, 0], st.vel[sus, 1])
-        slow = speed < ubc
-        if in_air is not None:
-            slow |= in_air[sus]               # landed out of the water: nothing carries it
-        return int(_deposit_grains(sus[slow], ix[slow], iz[slow], st.pos, st.vel, st.kind, occ,
-                                   site, self.pick, self.exit_gradient, self.x0, self.z0,
-                                   self.dx, self._r2_swap))
+        if in_air is None:
+            in_air = np.zeros(st.n, bool)
+        sus, ix, iz = _deposit_candidates(st.pos, st.vel, st.kind, occ, self.blocked, in_air,
+                                          self.x0, self.z0, self.dx, self._gx, self._gz,
+                                          self.dx * self.dx, self._crit,
+                                          float(self.log_factor(0.5 * self.dx)))
+        return int(_deposit_grains(sus, ix, iz, st.pos, st.vel, st.kind, occ, site, self.pick,
+                                   self.exit_gradient, self.x0, self.z0, self.dx,
+                                   self._r2_swap))
 
     def _fall(self, occ, site):
         st = self.model.state

@@ -1,4 +1,5 @@
-"""Sand-bed threshold physics for the scour model (plain numpy).
+"""Sand-bed threshold physics for the scour model (numpy, with the formula as a numba scalar
+function that the bed update's kernels call).
 
 Critical velocity of a bed grain (sliding-detachment balance of the seed, equation 3):
 
@@ -22,6 +23,7 @@ s = rho_sp/rho_l; 0.051 m/s for the seed's sand in water at nu = 1e-6 m^2/s.
 
 import math
 
+import numba as nb
 import numpy as np
 
 A2_SPHERE = math.pi / 4.0
@@ -42,10 +44,23 @@ def critical_velocity(theta=0.0, mu_f=1.0, d=0.84e-3, rho_sp=1600.0, rho_l=1000.
     if mu_f < 0.0 or c_d < 0.0 or c_l < 0.0 or c_d + mu_f * c_l <= 0.0:
         raise ValueError('critical_velocity: mu_f, C_D, C_L must be >= 0 with C_D + mu_f C_L > 0')
     th = np.asarray(theta, dtype=float)
-    resist = np.maximum(mu_f * np.cos(th) - np.sin(th), 0.0)
-    u2 = 2.0 * a3 * resist * (rho_sp / rho_l - 1.0) * g * d / (eps_s * (c_d + mu_f * c_l) * a2)
-    u = np.sqrt(u2)
+    u = np.empty(th.shape)
+    _u_bc_array(th.ravel(), u.reshape(-1), mu_f, d, rho_sp, rho_l, g, eps_s, c_d, c_l, a2, a3)
     return float(u) if u.ndim == 0 else u
+
+
+@nb.njit(cache=True)
+def u_bc(theta, mu_f, d, rho_sp, rho_l, g, eps_s, c_d, c_l, a2, a3):
+    """:func:`critical_velocity` of one slope, parameters unchecked (numba)."""
+    resist = max(mu_f * math.cos(theta) - math.sin(theta), 0.0)
+    u2 = 2.0 * a3 * resist * (rho_sp / rho_l - 1.0) * g * d / (eps_s * (c_d + mu_f * c_l) * a2)
+    return math.sqrt(u2)
+
+
+@nb.njit(cache=True)
+def _u_bc_array(th, out, mu_f, d, rho_sp, rho_l, g, eps_s, c_d, c_l, a2, a3):
+    for i in range(th.shape[0]):
+        out[i] = u_bc(th[i], mu_f, d, rho_sp, rho_l, g, eps_s, c_d, c_l, a2, a3)
 
 
 def fall_velocity(d=0.84e-3, rho_sp=1600.0, rho_l=1000.0, nu=1.0e-6, g=9.81):
