@@ -386,7 +386,8 @@ class ISPH:
         self._normals(start, nbr)
         k.density_pass(st.pos, st.vel, st.kind, st.mass, self.nrm, start, nbr, self.h,
                        self.dx, self.px, self.rho0, self.eta2, self.noslip, st.rho,
-                       self.numden, self.nfluid, self.lapv, self.linv, self.linva, self.pz)
+                       self.numden, self.nfluid, self.lapv, self.linv, self.linva, self.pz,
+                       self.gradc if self.surface_offset else None)
         warnings = []
         self._dt_over = ()
         if dt is None:
@@ -530,11 +531,9 @@ class ISPH:
         if not self.surface_offset:
             pdir = self._pdir_zero
         else:
-            st = self.state
-            self.kernels.surface_pressure(st.pos, st.kind, st.mass, self._start, self._nbr,
-                                          self.status, self.h, self.px, self.rho0,
-                                          abs(self.gz), self.dx, self.gradc, self.pdir,
-                                          self.pz)
+            # the colour gradient was summed in the density pass
+            self.kernels.surface_values(self.status, self.gradc, self.rho0, abs(self.gz),
+                                        self.dx, self.pdir)
             pdir = self.pdir
         if self.reservoirs:
             st = self.state

@@ -111,7 +111,7 @@ def _in_ppe(k):
 
 @nb.njit(cache=True, parallel=True)
 def density_pass(pos, vel, kind, mass, nrm, start, nbr, h, dx0, px, rho0, eta2, noslip,
-                 rho, numden, nfluid, lapv, linv, linva, pz=0.0):
+                 rho, numden, nfluid, lapv, linv, linva, pz=0.0, gradc=None):
     """Pass A at positions r^n: density, number density, fluid-neighbour count, Laplacian of
     velocity (fluid rows only, without nu) and the inverse renormalisation matrices (row-major
     2x2) over the fluid neighbours (``linv``) and over all neighbours (``linva``).
@@ -122,6 +122,10 @@ def density_pass(pos, vel, kind, mass, nrm, start, nbr, h, dx0, px, rho0, eta2, 
     d_i (distance of i from the face) uses the wall normals and a face dx0/2 in front of the first
     wall layer; it is bounded below by dx0/2 and beta by 3 (Morris caps beta at 1.5; that cap left
     the start-up Poiseuille flow 5 % fast at L/dx = 20, while no cap destabilised the dam break).
+
+    With ``gradc`` given, the same pass also accumulates the colour gradient of
+    :func:`surface_pressure` into it (the same sums, bit for bit; :func:`surface_values` then
+    gives the Dirichlet values without a second pass over the pairs).
     """
     n = pos.shape[0]
     w0 = w_c2(0.0, h)
@@ -144,11 +148,18 @@ def density_pass(pos, vel, kind, mass, nrm, start, nbr, h, dx0, px, rho0, eta2, 
         a01 = 0.0
         a11 = 0.0
         has_wall = False
+        cgx = 0.0
+        cgz = 0.0
         for s in range(start[i], start[i + 1]):
             j = nbr[s]
             dx, dz = _sep(xi, zi, pos, j, periodic, px, pz)
             r2 = dx * dx + dz * dz
-            w, g = w_and_gradw(math.sqrt(r2), h)
+            r = math.sqrt(r2)
+            w, g = w_and_gradw(r, h)
+            if gradc is not None and mob:
+                f = mass[j] / rho0 * gradw_factor(r, h)
+                cgx += f * dx
+                cgz += f * dz
             r_ += mass[j] * w
             nd += w
             mobj = _in_ppe(kind[j])
@@ -193,6 +204,9 @@ def density_pass(pos, vel, kind, mass, nrm, start, nbr, h, dx0, px, rho0, eta2, 
                 beta = min(bmax, 1.0 + max(dn - dface, 0.0) / dface)
                 lx += f * beta * vel[i, 0]
                 lz += f * beta * vel[i, 1]
+        if gradc is not None:
+            gradc[i, 0] = cgx
+            gradc[i, 1] = cgz
         rho[i] = r_
         numden[i] = nd
         nfluid[i] = nf
@@ -616,11 +630,24 @@ def surface_pressure(pos, kind, mass, start, nbr, status, h, px, rho0, grav, dx0
                 gz += f * dz
         gradc[i, 0] = gx
         gradc[i, 1] = gz
-        a = math.sqrt(gx * gx + gz * gz)
-        if status[i] == DIRICHLET and a > 0.0:
-            pdir[i] = rho0 * grav * max(0.0, -gz / a) * 0.5 * dx0
-        else:
-            pdir[i] = 0.0
+        pdir[i] = _surface_value(status[i], gx, gz, rho0, grav, dx0)
+
+
+@nb.njit(cache=True, inline='always')
+def _surface_value(si, gx, gz, rho0, grav, dx0):
+    """pdir of :func:`surface_pressure` for one row (status ``si``, colour gradient gx, gz)."""
+    a = math.sqrt(gx * gx + gz * gz)
+    if si == DIRICHLET and a > 0.0:
+        return rho0 * grav * max(0.0, -gz / a) * 0.5 * dx0
+    return 0.0
+
+
+@nb.njit(cache=True, parallel=True)
+def surface_values(status, gradc, rho0, grav, dx0, pdir):
+    """pdir of :func:`surface_pressure` from a colour gradient already summed
+    (:func:`density_pass` with ``gradc``)."""
+    for i in nb.prange(status.shape[0]):
+        pdir[i] = _surface_value(status[i], gradc[i, 0], gradc[i, 1], rho0, grav, dx0)
 
 
 @nb.njit(cache=True, parallel=True)
