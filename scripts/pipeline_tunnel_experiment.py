@@ -64,16 +64,22 @@ def near_pipe_ratio(case):
     ix, iz = ix[keep], iz[keep]
     if ix.size == 0:
         return 0.0
-    nrm, theta = bed._normal(solid, ix, iz)
+    nrm, theta = sandmod._normals_at(solid, ix.astype(np.int64), iz.astype(np.int64),
+                                     bed._gx, bed._gz, bed.dx * bed.dx)
     idx = site[ix, iz]
     u = np.zeros((idx.size, 2))
     wsum = np.zeros(idx.size)
     zs = np.zeros(idx.size)
     sandmod.sample_velocity(idx, nrm, st.pos, st.vel, st.kind, m._start, m._nbr, bed.h, u,
                             wsum, zs)
-    ut, ubc = bed._threshold(nrm, theta, u, zs - 0.5 * bed.dx)
-    wet = wsum > 0.0
-    return float(np.max(ut[wet] / ubc[wet])) if wet.any() else 0.0
+    factor = bed.log_factor(zs - 0.5 * bed.dx)
+    top = 0.0
+    for k in range(idx.size):
+        if wsum[k] > 0.0:
+            ut, ubc = sandmod._threshold_one(nrm[k, 0], nrm[k, 1], u[k, 0], u[k, 1], theta[k],
+                                             bed._crit)
+            top = max(top, ut * factor[k] / max(ubc, 1e-12))
+    return top
 
 
 def main(argv=None):

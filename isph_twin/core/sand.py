@@ -404,6 +404,14 @@ def _normals_at(occ, ix, iz, kx, kz, v):
     return nrm, theta
 
 
+@nb.njit(cache=True)
+def _log_factor_one(z, z_ref, z_rough):
+    """u(z_ref) / u(z) in the log law of a rough bed (:meth:`SandBed.log_factor`)."""
+    if z_ref <= 0.0:
+        return 1.0
+    return math.log(z_ref / z_rough) / math.log(max(z, 2.0 * z_rough) / z_rough)
+
+
 @nb.njit(cache=True, inline='always')
 def _threshold_one(nx, nz, ux, uz, theta, crit):
     """(|u_t|, u_bc) of :meth:`SandBed._threshold` for one site; ``crit`` the
