@@ -12,6 +12,10 @@ isph_twin:
     solver:
       dx: 0.01              # [m]
       dt: 0.001             # [s] fixed, as the seed
+    sand:
+      # [m] of the maximum depth at 15 s: 2 / 2.5 / 2 cm at dx = 2 / 1.25 / 1 cm, resolved to
+      # about a grain (README, the standard jet's resolution table)
+      resolution_error: 0.01
     vertical_jet:
       nozzle_width: 0.1     # [m] B
       velocity: 0.74        # [m/s] u0
