@@ -24,18 +24,8 @@ from isph_twin.core import sph
 from isph_twin.offline import runner
 
 
-@pytest.fixture(scope='module')
-def tank():
-    cfg = params.defaults()
-    cfg.update({'case': 'hydrostatic', 'solver.dx': 0.01})
-    case = build('hydrostatic', params.validate(cfg))
-    while case.model.state.t < 1.0:
-        case.model.step()
-    return case
-
-
-def test_tank_walls_as_one_structure_carry_the_closed_form_loads(tank):
-    m = tank.model
+def test_tank_walls_as_one_structure_carry_the_closed_form_loads(still_tank):
+    m = still_tank.model
     st = m.state
     w = 0.4
     h = np.count_nonzero(st.kind == sph.FLUID) * m.dx ** 2 / w

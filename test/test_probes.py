@@ -20,7 +20,6 @@ import numpy as np
 import pytest
 
 from isph_twin import params
-from isph_twin.cases import build
 from isph_twin.cases import validation_data
 from isph_twin.core import probes
 from isph_twin.core import sph
@@ -37,18 +36,8 @@ def test_parse_points():
             probes.parse_points(bad)
 
 
-@pytest.fixture(scope='module')
-def tank():
-    cfg = params.defaults()
-    cfg.update({'case': 'hydrostatic', 'solver.dx': 0.01})
-    case = build('hydrostatic', params.validate(cfg))
-    while case.model.state.t < 1.0:
-        case.model.step()
-    return case
-
-
-def test_still_water_force_and_moment_on_the_walls(tank):
-    m = tank.model
+def test_still_water_force_and_moment_on_the_walls(still_tank):
+    m = still_tank.model
     st = m.state
     w = 0.4
     h = np.count_nonzero(st.kind == sph.FLUID) * m.dx ** 2 / w
