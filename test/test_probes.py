@@ -21,6 +21,7 @@ import pytest
 
 from isph_twin import params
 from isph_twin.cases import validation_data
+from isph_twin.core import loads
 from isph_twin.core import probes
 from isph_twin.core import sph
 from isph_twin.offline import runner
@@ -36,6 +37,14 @@ def test_parse_points():
             probes.parse_points(bad)
 
 
+def _wall_load(model, start, end, normal):
+    """Force (Fx, Fz) [N/m] on a vertical wall face from ``start`` up to ``end`` (``normal``
+    into the water) and its moment about ``start``, positive turning the face away from the
+    water (structure_load's moment is positive turning the top towards +x)."""
+    f, mom, _ = loads.structure_load(model, [loads.Face('wall', start, end, normal)], start)
+    return f, -normal[0] * mom
+
+
 def test_still_water_force_and_moment_on_the_walls(still_tank):
     m = still_tank.model
     st = m.state
@@ -43,8 +52,8 @@ def test_still_water_force_and_moment_on_the_walls(still_tank):
     h = np.count_nonzero(st.kind == sph.FLUID) * m.dx ** 2 / w
     rho_g = m.rho0 * abs(m.gz)
     top = h + 5 * m.dx
-    f_right, m_right = probes.wall_load(m, (w, 0.0), (w, top), (-1.0, 0.0))
-    f_left, m_left = probes.wall_load(m, (0.0, 0.0), (0.0, top), (1.0, 0.0))
+    f_right, m_right = _wall_load(m, (w, 0.0), (w, top), (-1.0, 0.0))
+    f_left, m_left = _wall_load(m, (0.0, 0.0), (0.0, top), (1.0, 0.0))
     assert f_right[0] == pytest.approx(rho_g * h * h / 2, rel=0.01)
     assert f_left[0] == pytest.approx(-rho_g * h * h / 2, rel=0.01)
     assert abs(f_right[1]) < 1e-9 and abs(f_left[1]) < 1e-9

@@ -1,4 +1,4 @@
-"""Pressure probes and wall loads (issue 16, mechanism I: the horizontal load on a structure).
+"""Pressure probes (issue 16, mechanism I: the horizontal load on a structure).
 
 A probe is a point on or near a wall face. Its pressure is the kernel (Shepard) interpolation of
 the water particles' pressure around it, each value carried to the probe with the hydrostatic
@@ -12,10 +12,9 @@ wherever the face is, and first-order otherwise. A probe whose water weighs less
 ``DRY_FRACTION`` of a full neighbourhood (sum_j W dx^2 < DRY_FRACTION; a full one is 1) is dry:
 its pressure is 0 (gauge). Negative values are set to 0 where the model clamps its pressures.
 
-A wall load is the pressure integrated over a straight face: probes every ``dz`` along it (the
-midpoint rule), force per metre of wall F = sum_k p_k dz along the face's normal and moment
-M = sum_k p_k dz (s_k) about the face's lower end (s_k the distance of probe k from it). For still
-water of depth h against a vertical wall, F = rho0 g h^2 / 2 and M = rho0 g h^3 / 6.
+:func:`face_probes` places probes along a straight face for the midpoint rule; the loads on a
+structure (force and moment of the pressure over its faces) are
+:func:`isph_twin.core.loads.structure_load`.
 
 Plain numpy on the model's state; no ROS, MCAP or Rerun.
 """
@@ -92,16 +91,3 @@ def face_probes(start, end, spacing):
     n = max(1, int(math.ceil(length / spacing - 1e-9)))
     s = (np.arange(n) + 0.5) * (length / n)
     return start + s[:, None] * (end - start) / length, length / n, s
-
-
-def wall_load(model, start, end, normal, spacing=None):
-    """Force per metre of wall [N/m] on the face from ``start`` to ``end`` (its outward
-    ``normal`` points into the water), as a vector (Fx, Fz) pushing the wall (along -normal),
-    and the moment [N m/m] of the pressure about ``start`` (positive turning the face away from
-    the water). ``spacing`` defaults to dx / 2."""
-    pts, ds, s = face_probes(start, end, spacing or 0.5 * model.dx)
-    p = probe_pressure(model, pts)
-    n = np.asarray(normal, float) / np.hypot(*normal)
-    force = -float(np.sum(p) * ds) * n
-    moment = float(np.sum(p * s) * ds)
-    return force, moment
