@@ -267,20 +267,17 @@ def _lattice(pos, kind, x0, z0, dx, occ, site):
             site[c, r] = -1
             occ[c, r] = False
     for i in range(pos.shape[0]):
-        if kind[i] != sph.SAND:
+        k = kind[i]
+        if k != sph.SAND and k != sph.ROCK:
             continue
         c = np.int64(np.floor((pos[i, 0] - x0) / dx))
         r = np.int64(np.floor((pos[i, 1] - z0) / dx))
-        if c < 0 or c >= ncol or r < 0 or r >= nrow:
-            return i
-        site[c, r] = i
-        occ[c, r] = True
-    for i in range(pos.shape[0]):
-        if kind[i] != sph.ROCK:
-            continue
-        c = np.int64(np.floor((pos[i, 0] - x0) / dx))
-        r = np.int64(np.floor((pos[i, 1] - z0) / dx))
-        if c >= 0 and c < ncol and r >= 0 and r < nrow:
+        inside = c >= 0 and c < ncol and r >= 0 and r < nrow
+        if k == sph.SAND:
+            if not inside:
+                return i
+            site[c, r] = i
+        if inside:
             occ[c, r] = True
     return -1
 
@@ -741,6 +738,8 @@ class SandBed:
         # roughness length z0 = k_s / 30 of Nikuradse's grain roughness k_s = 2.5 d
         self.z_ref = float(cfg.sand.reference_height)
         self.z_rough = ROUGHNESS_GRAINS * cfg.sand.grain_diameter / 30.0
+        # ... and at the centre of a grain on the bed (deposition)
+        self.deposit_factor = _log_factor_one(0.5 * self.dx, self.z_ref, self.z_rough)
         # the configuration's estimated resolution error of the maximum depth (None: unknown)
         self.resolution_error = float(cfg.sand.resolution_error) or None
         self.tan_repose = math.tan(float(cfg.sand.repose_angle))
@@ -857,13 +856,13 @@ class SandBed:
                                   self._gx, self._gz, self.dx * self.dx)
 
     def log_factor(self, z):
-        """u(z_ref) / u(z) in the log law of a rough bed, u ~ ln(z / z0): what the velocity
-        sampled at a height ``z`` above the bed surface is at the criterion's reference height
-        (1 where ``sand.reference_height`` is 0). Heights under 2 z0 count as 2 z0."""
-        if self.z_ref <= 0.0:
-            return np.ones_like(np.asarray(z, float))
-        zz = np.maximum(np.asarray(z, float), 2.0 * self.z_rough)
-        return math.log(self.z_ref / self.z_rough) / np.log(zz / self.z_rough)
+        """u(z_ref) / u(z) in the log law of a rough bed, u ~ ln(z / z0), at heights ``z``
+        above the bed surface (:func:`_log_factor_one`, which the kernels use): what a velocity
+        sampled there is at the criterion's reference height (1 where
+        ``sand.reference_height`` is 0; heights under 2 z0 count as 2 z0)."""
+        z = np.asarray(z, float)
+        return np.array([_log_factor_one(v, self.z_ref, self.z_rough)
+                         for v in z.ravel()]).reshape(z.shape)
 
     # ------------------------------------------------------------------ one update
     def update(self, dt):
@@ -948,7 +947,7 @@ class SandBed:
         sus, ix, iz = _deposit_candidates(st.pos, st.vel, st.kind, occ, self.blocked, in_air,
                                           self.x0, self.z0, self.dx, self._gx, self._gz,
                                           self.dx * self.dx, self._crit,
-                                          float(self.log_factor(0.5 * self.dx)))
+                                          self.deposit_factor)
         return int(_deposit_grains(sus, ix, iz, st.pos, st.vel, st.kind, occ, site, self.pick,
                                    self.exit_gradient, self.x0, self.z0, self.dx,
                                    self._r2_swap))
