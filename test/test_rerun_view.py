@@ -311,7 +311,7 @@ def test_streams_to_a_local_viewer_server(tmp_path):
     env = dict(os.environ, CI='true')           # no analytics
     srv = subprocess.Popen([exe, '--save', str(out), '--bind', '127.0.0.1', '--port',
                             str(port)], env=env, stdout=subprocess.DEVNULL,
-                           stderr=subprocess.DEVNULL)
+                           stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         def listening():
             with socket.socket() as s:
@@ -326,11 +326,13 @@ def test_streams_to_a_local_viewer_server(tmp_path):
         assert lg.logged == 3 and lg.errors == 0
         assert _wait(lambda: out.exists() and _frames_in(out) == 3, 10.0)
     finally:
-        srv.send_signal(signal.SIGINT)
+        # the `rerun` script starts the viewer binary as its child: signal the whole group,
+        # or the binary outlives the test (an orphan server per run)
+        os.killpg(srv.pid, signal.SIGINT)
         try:
             srv.wait(10)
         except subprocess.TimeoutExpired:
-            srv.kill()
+            os.killpg(srv.pid, signal.SIGKILL)
             srv.wait()
     rec = rv.read_recording(out)
     assert np.allclose(rec['/series/inflow']['components']['Scalars:scalars'], [0.0, 0.1, 0.2])
