@@ -55,13 +55,38 @@ def test_geometry(case):
     assert np.all(c[:, 1] > 0.0)
 
 
+def _bed_head_drop(case):
+    """Mean head P/(rho0 g) + z [m] of the water just above the bed minus that of the bed's
+    bottom row of sand, away from the pipe (|x| > 2 D)."""
+    m = case.model
+    st = m.state
+    dx = case.info['dx']
+    head = st.p / (m.rho0 * abs(m.gz)) + st.pos[:, 1]
+    far = np.abs(st.pos[:, 0]) > 2 * case.D
+    sand = far & (st.kind == sph.SAND)
+    bottom = sand & (st.pos[:, 1] < st.pos[sand, 1].min() + 0.5 * dx)
+    water = far & (st.kind == sph.FLUID) & (st.pos[:, 1] < 2 * dx)
+    return head[water].mean() - head[bottom].mean()
+
+
 def test_current_is_held_and_walls_hold():
+    """... and the bed's pore water stays hydrostatic: the bed is closed at its bottom and at
+    rest, so away from the pipe its head equals the head of the water over it. Measured (3 s,
+    every 0.5 s): within 0.25 cm; before the closed channel's PPE took its compatibility
+    correction out of the water rows only, the bottom's head fell 0.9-1.6 cm below (a uniform
+    sink in the pore water that grows over the run). Bound 0.5 cm (50 Pa, half a spacing of
+    hydrostatic head)."""
     case = build('pipeline_scour', _cfg())
     crossed = surface = 0
-    while case.t < 1.5:
+    drops = []
+    while case.t < 3.0:
         r = case.step()
         crossed += r.crossed
         surface = max(surface, r.n_surface)
+        if case.t >= 0.5 * (len(drops) + 1):
+            drops.append(_bed_head_drop(case))
+    assert len(drops) == 6
+    assert np.abs(drops).max() < 0.005, drops
     obs = case.observe()
     assert obs['mean_velocity'] == pytest.approx(0.35, rel=0.02)
     assert obs['max_speed'] > 0.35                     # the flow speeds up over the pipe

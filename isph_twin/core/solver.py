@@ -421,8 +421,7 @@ class ISPH:
             A = sp.csr_matrix((data, indices, indptr), shape=(n, n))
             A.eliminate_zeros()
             active = self.status == sph.ACTIVE
-            b = b.copy()
-            b[active] -= b[active].mean()
+            b = self._compatible_rhs(b, active)
             A = A + sp.diags(np.where(active, 1e-8 * self.dref, 0.0), format='csr')
         else:
             # explicit zeros dropped in one pass, in the arrays the numba CG reads
@@ -477,6 +476,23 @@ class ISPH:
             codes += ('ppe_not_converged',)
         return StepInfo(dt, iters, res, int(n_surf), did_setup, int(guarded), tm, warnings,
                         int(crossed), left, codes)
+
+    def _compatible_rhs(self, b, active):
+        """The right-hand side of a closed (or periodic) domain's PPE made compatible with its
+        pure-Neumann matrix, whose rows sum to zero: the excess sum(b) over the unknown rows (the
+        net divergence and density deficit that the closed volume cannot take up) is taken out
+        of the rows of the water, which can move, uniformly, and not out of the rows of the bed
+        sand and rock, whose skeleton is fixed. Spread over every row, as a plain mean
+        subtraction does, it was a uniform sink in the pore water of a closed bed, and the pore
+        pressure drifted along a parabola that grew over the run (the pipeline channel: head at
+        the closed bottom of the bed -2 cm at 5 s, +2 cm during the ramp)."""
+        st = self.state
+        b = b.copy()
+        water = active & ((st.kind == sph.FLUID) | (st.kind == sph.SUSPENDED))
+        if not water.any():
+            water = active
+        b[water] -= b[active].sum() / max(1, int(np.count_nonzero(water)))
+        return b
 
     def _split_gravity(self, dt, pdir):
         """(P_g, v*, Dirichlet values of P - P_g) for the PPE.
