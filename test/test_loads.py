@@ -99,6 +99,39 @@ def test_peaks_keep_extremes_with_their_times():
     assert 'seawall_fx' not in s and s['i_crit'] == 0.36
 
 
+def test_load_extremes_are_sampled_after_every_step():
+    """A sea level raised for one step between outputs: the twin's load peaks hold its load,
+    rho g eta^2 / 2 on the sea face, at that step's time although nothing observed it; a
+    rollback to a snapshot takes back the peaks of the steps after it."""
+    from isph_twin.twin.twin import Twin
+    cfg = params.defaults()
+    cfg.update({'case': 'seawall_overflow', 'solver.dx': 0.02, 'seawall.land_length': 0.6,
+                'seawall.bed_depth': 0.1, 'seawall.water_level': 0.15})
+    tw = Twin(cfg)
+    rg = 1000.0 * 9.81
+    tw.step()
+    tw.set_water_level(0.18)
+    tw.step()
+    t_peak = tw.t
+    tw.set_water_level(0.15)
+    for _ in range(3):
+        tw.step()
+    rep = tw.load_peaks.report()['seawall_fx_sea']
+    assert rep['max'] == pytest.approx(rg * 0.18 ** 2 / 2, rel=1e-5)
+    assert rep['t_at_max'] == t_peak
+    assert rep['min'] == pytest.approx(rg * 0.15 ** 2 / 2, rel=1e-5) and rep['t_at_min'] == 0.0
+    snap = tw.snapshot()
+    tw.set_water_level(0.19)
+    tw.step()
+    assert tw.load_peaks.report()['seawall_fx_sea']['max'] == pytest.approx(
+        rg * 0.19 ** 2 / 2, rel=1e-5)
+    tw.restore(snap)
+    assert tw.load_peaks.report()['seawall_fx_sea'] == rep
+    tw.reset()
+    assert tw.load_peaks.report()['seawall_fx_sea']['max'] == pytest.approx(
+        rg * 0.15 ** 2 / 2, rel=1e-5)
+
+
 def test_offline_run_writes_the_loads_to_series_summary_mcap_and_rerun(tmp_path):
     """``run_case`` of a coarse lab seawall (overflowing, 0.1 s) with the MCAP and Rerun sinks:
     series.csv has the load, seepage and probe columns, summary.json their extremes, the bag
@@ -130,7 +163,9 @@ def test_offline_run_writes_the_loads_to_series_summary_mcap_and_rerun(tmp_path)
     with open(tmp_path / 'summary.json') as f:
         loads_ = json.load(f)['loads']
     assert loads_['seawall_fx']['unit'] == 'N/m' and loads_['piping_safety_factor']['cap'] == 100
-    assert loads_['seawall_fx']['max'] == max(float(r['seawall_fx']) for r in rows)
+    # sampled after every step: at least the largest recorded row
+    assert loads_['sampled'] == 'after every step'
+    assert loads_['seawall_fx']['max'] >= max(float(r['seawall_fx']) for r in rows)
     with bagio.open_bag(str(tmp_path / 'mcap')) as bag:
         counts = {n: t.count for n, t in bag.topics.items()}
     for t in ('/seawall_load', '/piping_safety_factor', '/probe_pressure_0',

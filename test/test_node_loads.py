@@ -116,7 +116,11 @@ def test_runner_publishes_the_load_and_keeps_its_maximum():
     assert len(sink.loads) == n
     r.request('reset')
     r.iterate()
-    assert r.report()[2]['seawall_fx_max'] == pytest.approx(RHO_G * 0.15 ** 2 / 2, rel=1e-3)
+    # a reset clears the maxima: left is the load of a level after it (0.15 m configured, or
+    # the 0.16 m in force from the first step after it), not the 0.18-m peak before it
+    after = r.report()[2]['seawall_fx_max']
+    assert after in (pytest.approx(RHO_G * 0.15 ** 2 / 2, rel=1e-3),
+                     pytest.approx(RHO_G * 0.16 ** 2 / 2, rel=1e-3)), after
 
 
 @pytest.fixture(scope='module')

@@ -76,7 +76,8 @@ def face_pressure(model, face, spacing, level=None):
         # (1e-6 of the moment)
         length = math.hypot(face.end[0] - face.start[0], face.end[1] - face.start[1])
         spacing = min(spacing, length / 1000.0)
-    pts, ds, _ = face_probes(face.start, face.end, spacing)
+    pts, ds, _ = face_probes(tuple(map(float, face.start)), tuple(map(float, face.end)),
+                             float(spacing))
     if face.source == 'hydrostatic':
         if level is None:
             raise ValueError(f'face {face.name!r} is hydrostatic: it needs a water level')

@@ -19,12 +19,14 @@ structure (force and moment of the pressure over its faces) are
 Plain numpy on the model's state; no ROS, MCAP or Rerun.
 """
 
+import functools
 import math
 
+import numba as nb
 import numpy as np
 
 from . import sph
-from .kernel import w_c2_np
+from .kernel import w_c2
 
 DRY_FRACTION = 0.1
 
@@ -53,41 +55,67 @@ def probe_pressure(model, points, pore=False):
     particles carry it: a face on porous ground, the uplift on a base). Periodic along x where
     the model is."""
     st = model.state
-    points = np.asarray(points, float).reshape(-1, 2)
+    points = np.ascontiguousarray(points, float).reshape(-1, 2)
     out = np.zeros(points.shape[0])
     use = (st.kind == sph.FLUID) | (st.kind == sph.SUSPENDED)
     if pore:
         use |= (st.kind == sph.SAND) | (st.kind == sph.ROCK)
-    mob = np.nonzero(use)[0]
-    if mob.size == 0 or points.shape[0] == 0:
+    if points.shape[0] == 0:
         return out
-    pos, p = st.pos[mob], st.p[mob]
-    g = np.array([model.gx, model.gz])
     reach = 2.0 * model.h
-    for k, x in enumerate(points):
-        d = x - pos
-        if model.px > 0.0:
-            d[:, 0] -= model.px * np.round(d[:, 0] / model.px)
-        r = np.hypot(d[:, 0], d[:, 1])
-        near = r < reach
-        if not near.any():
-            continue
-        w = w_c2_np(r[near], model.h)
-        sw = w.sum()
-        if sw * model.dx * model.dx < DRY_FRACTION:
-            continue
-        out[k] = float(np.sum(w * (p[near] + model.rho0 * (d[near] @ g))) / sw)
+    if model.px <= 0.0:
+        # only the particles within reach of the points' bounding box can contribute
+        lo = points.min(axis=0) - reach
+        hi = points.max(axis=0) + reach
+        use &= ((st.pos[:, 0] > lo[0]) & (st.pos[:, 0] < hi[0])
+                & (st.pos[:, 1] > lo[1]) & (st.pos[:, 1] < hi[1]))
+    mob = np.nonzero(use)[0]
+    if mob.size == 0:
+        return out
+    _interpolate(points, np.ascontiguousarray(st.pos[mob]), np.ascontiguousarray(st.p[mob]),
+                 model.h, model.px, model.rho0, model.gx, model.gz,
+                 DRY_FRACTION / (model.dx * model.dx), out)
     if model.clamp:
         np.maximum(out, 0.0, out=out)
     return out
 
 
+@nb.njit(cache=True)
+def _interpolate(points, pos, p, h, px, rho0, gx, gz, dry_weight, out):
+    """The Shepard sums of :func:`probe_pressure` over the candidate particles: out[k] is
+    sum W (p + rho0 g . (x - r)) / sum W, left at 0 where sum W < ``dry_weight``."""
+    reach2 = 4.0 * h * h
+    for k in range(points.shape[0]):
+        xk = points[k, 0]
+        zk = points[k, 1]
+        sw = 0.0
+        swp = 0.0
+        for j in range(pos.shape[0]):
+            dx = xk - pos[j, 0]
+            dz = zk - pos[j, 1]
+            if px > 0.0:
+                dx -= px * np.round(dx / px)
+            r2 = dx * dx + dz * dz
+            if r2 >= reach2:
+                continue
+            w = w_c2(math.sqrt(r2), h)
+            sw += w
+            swp += w * (p[j] + rho0 * (gx * dx + gz * dz))
+        if sw >= dry_weight and sw > 0.0:
+            out[k] = swp / sw
+
+
+@functools.lru_cache(maxsize=256)
 def face_probes(start, end, spacing):
-    """Probe points every ``spacing`` along the straight face from ``start`` to ``end`` (x, z),
-    at the midpoints of equal segments; returns (points (P, 2), segment length, distance of
-    each point from ``start``)."""
+    """Probe points every ``spacing`` along the straight face from ``start`` to ``end`` (x, z)
+    (tuples), at the midpoints of equal segments; returns (points (P, 2), segment length,
+    distance of each point from ``start``). Faces are static: the result is cached, and its
+    arrays are read-only."""
     start, end = np.asarray(start, float), np.asarray(end, float)
     length = float(np.hypot(*(end - start)))
     n = max(1, int(math.ceil(length / spacing - 1e-9)))
     s = (np.arange(n) + 0.5) * (length / n)
-    return start + s[:, None] * (end - start) / length, length / n, s
+    pts = start + s[:, None] * (end - start) / length
+    pts.flags.writeable = False
+    s.flags.writeable = False
+    return pts, length / n, s

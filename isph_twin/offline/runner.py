@@ -196,9 +196,6 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
         for msg in found:
             echo(f'state check failed: {msg}; the run will end as degraded')
     series = []
-    from isph_twin.core.loads import LOAD_KEYS
-    from isph_twin.core.loads import Peaks
-    peaks = Peaks(LOAD_KEYS)
     # bed profiles at the case's comparison times (Mao's pipeline: 11, 18, 25 s)
     snap_times = sorted(getattr(case, 'profile_times', ())) if scour and out_dir else []
     iters, residuals, dts = [], [], []
@@ -228,7 +225,6 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
         row.update({k: float(v) for k, v in case.observe(model).items()})
         if probes is not None:
             row.update(probes.row(model))
-        peaks.add(row['t'], row)
         if st.step > 0:
             check(checks.check_row(row, st.t))
         row['water_checks_ok'] = float(checks.state == 'ok')
@@ -389,7 +385,7 @@ def _run(cfg, out_dir, duration, interval, started, progress, forcing, sinks, st
         summary['validation'] = pipeline_comparison(series)
     if probes is not None:
         summary['probes'] = probes.summary()
-    loads = load_summary(peaks, case)
+    loads = load_summary(tw.load_peaks, case) if tw is not None else {}
     if loads:
         summary['loads'] = loads
     if sup is not None:
@@ -566,16 +562,15 @@ def plot_scour_series(path, series, case):
 
 
 def load_summary(peaks, case):
-    """The extremes of the load and seepage outputs over the recorded rows (every
-    output_interval: a peak between two rows is not seen), with their units, or {} for a
-    case without them."""
+    """The extremes of the load and seepage outputs (:attr:`Twin.load_peaks`, sampled after
+    every step), with their units, or {} for a case without them."""
     from isph_twin.core.loads import FS_CAP
     from isph_twin.core.loads import LOAD_UNITS
     rep = {k: dict(v, unit=LOAD_UNITS[k]) for k, v in peaks.report().items()
            if v['max'] is not None}
     if not rep:
         return {}
-    out = {'sampled': 'at every recorded output (output_interval)', **rep}
+    out = {'sampled': 'after every step', **rep}
     if 'piping_safety_factor' in rep:
         out['piping_safety_factor']['cap'] = FS_CAP
         out['piping_safety_factor']['meaning'] = (

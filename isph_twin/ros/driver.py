@@ -23,7 +23,6 @@ import time
 import traceback
 
 from isph_twin.core.loads import LOAD_KEYS
-from isph_twin.core.loads import Peaks
 from isph_twin.io.ros_conv import NS_PER_S
 from isph_twin.io.ros_conv import seconds_to_ns
 from isph_twin.twin.forcing import ForcingSeries
@@ -189,7 +188,6 @@ class Runner:
         self.checks = self._new_checks()
         # the newest observed scalars and the extremes of the load outputs since the start
         self.obs = {}
-        self.peaks = Peaks(LOAD_KEYS)
         self.accepted = 0
         self.rejected = 0
         self.rejected_by = collections.Counter()
@@ -604,7 +602,6 @@ class Runner:
             self._prev_report = None
             self.checks = self._new_checks()
             self.obs = {}
-            self.peaks.reset()
         self._log.info(f'reset: model time 0 is stamp {self.t0_ns / NS_PER_S:.9f} s')
         self.start_outputs()
 
@@ -663,7 +660,8 @@ class Runner:
 
     def _observe(self):
         """The twin's observed scalars (:meth:`isph_twin.twin.twin.Twin.observe`: scour,
-        seepage, wall load, probes), kept for the diagnostics with their extremes."""
+        seepage, wall load, probes), kept for the diagnostics (the extremes are the twin's
+        :attr:`~isph_twin.twin.twin.Twin.load_peaks`, sampled after every step)."""
         fn = getattr(self.tw, 'observe', None)
         if fn is None:
             case = getattr(self.tw, 'case', None)
@@ -672,7 +670,6 @@ class Runner:
             return {}
         obs = {k: float(v) for k, v in fn().items()}
         self.obs = obs
-        self.peaks.add(self.sim_t, obs)
         return obs
 
     def _load_values(self):
@@ -680,13 +677,15 @@ class Runner:
         smallest safety factor) and its simulated time."""
         out = collections.OrderedDict()
         obs = self.obs
-        rep = self.peaks.report()
+        peaks = getattr(self.tw, 'load_peaks', None)
+        rep = peaks.report() if peaks is not None else {}
         for k in LOAD_KEYS:
             if k not in obs:
                 continue
             out[k] = obs[k]
             which = 'min' if k == 'piping_safety_factor' else 'max'
-            v, t = rep[k][which], rep[k][f't_at_{which}']
+            r = rep.get(k, {})
+            v, t = r.get(which), r.get(f't_at_{which}')
             out[f'{k}_{which}'] = float('nan') if v is None else v
             out[f'{k}_{which}_t'] = float('nan') if t is None else t
         for k in sorted(obs):

@@ -24,6 +24,8 @@ from isph_twin import params
 # the module, not its build: a Twin built after a test patched cases.build (and undid it) must
 # not keep the patched function (the import-time name did, and broke later runs in one session)
 from isph_twin import cases
+from isph_twin.core.loads import LOAD_KEYS
+from isph_twin.core.loads import Peaks
 from isph_twin.twin.forcing import check_input
 
 SCOUR_CASES = ('vertical_jet', 'seawall_overflow', 'pipeline_scour')
@@ -76,6 +78,10 @@ class Twin:
         self.case = cases.build(self.cfg['case'], self.cfg)
         self.steps = 0
         self.idle_steps = 0
+        # the extremes of the load and seepage outputs, sampled after every step (and at the
+        # start): an output, not state, but a rollback (restore) takes them back with the state
+        self.load_peaks = Peaks(LOAD_KEYS)
+        self.load_peaks.add(self.t, self.case.loads())
 
     # ------------------------------------------------------------------ properties
     @property
@@ -124,6 +130,7 @@ class Twin:
         """Advance one step; raises SimulationDiverged when the model diverges."""
         t0 = time.perf_counter()
         r = self.case.step()
+        self.load_peaks.add(self.t, self.case.loads())
         self.steps += 1
         self.idle_steps += bool(r.idle)
         return TwinStep(float(r.dt), bool(r.idle), int(r.ppe_iterations),
@@ -206,9 +213,14 @@ class Twin:
 
     def snapshot(self):
         """An in-memory copy of everything that evolves (:meth:`state_dict`, deep-copied; the
-        PPE hierarchy is not kept and is set up again after a restore)."""
-        return copy.deepcopy(self.state_dict())
+        PPE hierarchy is not kept and is set up again after a restore), and of the load peaks
+        (the steps after the snapshot are taken back with the state)."""
+        snap = copy.deepcopy(self.state_dict())
+        snap['load_peaks'] = copy.deepcopy(self.load_peaks)
+        return snap
 
     def restore(self, snap):
         """Return to a :meth:`snapshot`."""
         self.load_state_dict(snap)
+        if 'load_peaks' in snap:
+            self.load_peaks = copy.deepcopy(snap['load_peaks'])
