@@ -196,6 +196,57 @@ def test_local_cluster_completes_every_member_after_a_killed_worker(local_run):
                                                                             'failure.json'))
 
 
+def test_a_member_whose_worker_is_lost_after_every_retry_is_recorded_as_lost(tmp_path):
+    """The worker running kamaishi-000 is killed (SIGKILL) in every attempt. With
+    distributed.scheduler.allowed-failures = 0, Dask gives up at the first lost worker (the
+    task's ``retries`` are for exceptions, not for lost workers) and reports KilledWorker:
+    the member is recorded as 'lost' (failure.json), the other member completes, and the
+    aggregate lists the lost one as not completed."""
+    import dask
+    from isph_twin.ensemble import engine
+    doc = _quick_doc(grid={'forcing.factor': [1.0, 1.2]})
+    doc['storms'][0]['duration'] = 1.0
+    spec = ens_spec.normalize(doc, CONFIG)
+    out = str(tmp_path / 'lost')
+    victim = os.path.join(out, 'kamaishi-000', 'attempt.json')
+    killed, stop = [], threading.Event()
+
+    def killer():
+        while not stop.is_set():
+            try:
+                pid = _json(victim)['pid']
+            except (OSError, ValueError, KeyError):
+                pid = None
+            if pid is not None and pid not in killed:
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                    killed.append(pid)
+                except ProcessLookupError:
+                    pass
+            time.sleep(0.02)
+
+    with dask.config.set({'distributed.scheduler.allowed-failures': 0}):
+        client, cluster = engine.open_client(workers=2)
+        thread = threading.Thread(target=killer, daemon=True)
+        thread.start()
+        try:
+            res = engine.run_ensemble(spec, out, client=client, progress=False,
+                                      echo=lambda msg: None)
+        finally:
+            stop.set()
+            thread.join()
+            client.close()
+            cluster.close()
+    assert len(killed) == 1, killed           # allowed-failures + 1 losses, then KilledWorker
+    assert res['counts'] == {'ok': 1, 'lost': 1}, res['counts']
+    fail = _json(os.path.join(out, 'kamaishi-000', 'failure.json'))
+    assert fail['status'] == 'lost' and 'KilledWorker' in fail['message']
+    assert not os.path.exists(os.path.join(out, 'kamaishi-000', 'summary.json'))
+    assert os.path.exists(os.path.join(out, 'kamaishi-001', 'summary.json'))
+    st = res['ensemble']['storms']['kamaishi']
+    assert st['completed'] == 1 and st['not_completed']['kamaishi-000']['status'] == 'lost'
+
+
 def test_each_member_ran_its_own_window_and_parameters(local_run):
     out = local_run['out']
     by_factor = {}
