@@ -107,6 +107,11 @@ PARAMS = {p.name: p for p in [
     _p('solver.rho0', 'kg/m^3', 1000.0, 'Reference density of water.', 500.0, 2000.0),
     _p('solver.nu', 'm^2/s', 1.0e-6, 'Kinematic viscosity (laminar, Morris 1997 operator).',
        0.0, 10.0),
+    _p('solver.sps_cs', '-', 0.0,
+       'Smagorinsky constant C_s of the sub-particle-scale eddy viscosity nu_t = (C_s dx)^2 |S| '
+       '(Gotoh, Shibahara & Sakai 2001; Shao & Gotoh 2005; |S| = sqrt(2 S:S) of the '
+       'renormalised velocity gradient), added to nu in the viscous term; 0 switches it off '
+       '(laminar), 0.1-0.2 is the usual range.', 0.0, 0.5),
     _p('solver.gravity', 'm/s^2', 9.81, 'Magnitude of gravity, acting along -z.', 0.0, 100.0),
     _p('solver.body_force_x', 'm/s^2', 0.0,
        'Extra body acceleration along +x (drives channel flows).', -100.0, 100.0),

@@ -159,6 +159,9 @@ class ISPH:
         self.rc = SUPPORT * self.h
         self.rho0 = float(cfg.solver.rho0)
         self.nu = float(cfg.solver.nu)
+        self.sps_cs = float(cfg.solver.sps_cs)
+        if self.sps_cs > 0.0 and self.nu <= 0.0:
+            raise ValueError('solver.sps_cs > 0 (the eddy viscosity) needs solver.nu > 0')
         self.gx = float(cfg.solver.body_force_x)
         self.gz = -float(cfg.solver.gravity)
         self.alpha = float(cfg.solver.alpha)
@@ -237,6 +240,7 @@ class ISPH:
         self.nrm = np.zeros((n, 2))
         self.shift = np.zeros((n, 2))
         self.gradc = np.zeros((n, 2))
+        self.visc = np.ones(n)
         self._pdir_zero = np.zeros(n)
         self.pdir = np.zeros(n)
         self._missing_normals = None
@@ -247,7 +251,9 @@ class ISPH:
         vmax = self.kernels.max_speed(self.state.vel, self.state.kind)
         lim = {}
         lim['cfl'] = self.cfl * self.h / vmax if vmax > 0 else math.inf
-        lim['viscous'] = 0.125 * self.h ** 2 / self.nu if self.nu > 0 else math.inf
+        # with the eddy viscosity, its largest value of this step (explicit viscous term)
+        nu = self.nu * (float(self.visc.max()) if self.sps_cs > 0.0 and self.visc.size else 1.0)
+        lim['viscous'] = 0.125 * self.h ** 2 / nu if nu > 0 else math.inf
         gmag = math.hypot(self.gx, self.gz)
         lim['force'] = 0.25 * math.sqrt(self.h / gmag) if gmag > 0 else math.inf
         return lim
@@ -384,10 +390,16 @@ class ISPH:
                             st.eps, self.res_a, self.res_b, self.sand_eps, self.sand_d)
         self._start, self._nbr = start, nbr
         self._normals(start, nbr)
+        visc = None
+        if self.sps_cs > 0.0:
+            k.eddy_viscosity(st.pos, st.vel, st.kind, st.mass, start, nbr, self.h, self.px,
+                             self.rho0, (self.sps_cs * self.dx) ** 2, self.nu, self.visc,
+                             self.pz)
+            visc = self.visc
         k.density_pass(st.pos, st.vel, st.kind, st.mass, self.nrm, start, nbr, self.h,
                        self.dx, self.px, self.rho0, self.eta2, self.noslip, st.rho,
                        self.numden, self.nfluid, self.lapv, self.linv, self.linva, self.pz,
-                       self.gradc if self.surface_offset else None)
+                       self.gradc if self.surface_offset else None, visc)
         warnings = []
         self._dt_over = ()
         if dt is None:

@@ -111,7 +111,7 @@ def _in_ppe(k):
 
 @nb.njit(cache=True, parallel=True)
 def density_pass(pos, vel, kind, mass, nrm, start, nbr, h, dx0, px, rho0, eta2, noslip,
-                 rho, numden, nfluid, lapv, linv, linva, pz=0.0, gradc=None):
+                 rho, numden, nfluid, lapv, linv, linva, pz=0.0, gradc=None, visc=None):
     """Pass A at positions r^n: density, number density, fluid-neighbour count, Laplacian of
     velocity (fluid rows only, without nu) and the inverse renormalisation matrices (row-major
     2x2) over the fluid neighbours (``linv``) and over all neighbours (``linva``).
@@ -126,6 +126,10 @@ def density_pass(pos, vel, kind, mass, nrm, start, nbr, h, dx0, px, rho0, eta2, 
     With ``gradc`` given, the same pass also accumulates the colour gradient of
     :func:`surface_pressure` into it (the same sums, bit for bit; :func:`surface_values` then
     gives the Dirichlet values without a second pass over the pairs).
+
+    With ``visc`` given (per particle, (nu + nu_t)/nu, :func:`eddy_viscosity`), a pair enters
+    with the mean (visc_i + visc_j)/2 (Morris et al.'s form for a variable viscosity) and a wall
+    with visc_i, so that nu * lapv is the whole viscous term.
     """
     n = pos.shape[0]
     w0 = w_c2(0.0, h)
@@ -178,6 +182,8 @@ def density_pass(pos, vel, kind, mass, nrm, start, nbr, h, dx0, px, rho0, eta2, 
                     m01 -= vj * g * dx * dz
                     m11 -= vj * g * dz * dz
                     f = 2.0 * vj * g * r2 / (r2 + eta2)
+                    if visc is not None:
+                        f *= 0.5 * (visc[i] + visc[j])
                     lx += f * (vel[i, 0] - vel[j, 0])
                     lz += f * (vel[i, 1] - vel[j, 1])
         if mob and noslip and has_wall:
@@ -200,6 +206,8 @@ def density_pass(pos, vel, kind, mass, nrm, start, nbr, h, dx0, px, rho0, eta2, 
                 r2 = dx * dx + dz * dz
                 g = gradw_factor(math.sqrt(r2), h)
                 f = 2.0 * mass[j] / rho0 * g * r2 / (r2 + eta2)
+                if visc is not None:
+                    f *= visc[i]
                 dn = -(nrm[j, 0] * dx + nrm[j, 1] * dz)
                 beta = min(bmax, 1.0 + max(dn - dface, 0.0) / dface)
                 lx += f * beta * vel[i, 0]
@@ -214,6 +222,63 @@ def density_pass(pos, vel, kind, mass, nrm, start, nbr, h, dx0, px, rho0, eta2, 
         lapv[i, 1] = lz
         _inv2(mob, m00, m01, m11, linv, i)
         _inv2(mob, a00, a01, a11, linva, i)
+
+
+@nb.njit(cache=True, parallel=True)
+def eddy_viscosity(pos, vel, kind, mass, start, nbr, h, px, rho0, cs2dx2, nu, visc, pz=0.0):
+    """Sub-particle-scale (Smagorinsky) eddy viscosity as the ratio visc_i = (nu + nu_t)/nu,
+    nu_t = (C_s dx)^2 |S|, ``cs2dx2`` = (C_s dx)^2 (Gotoh, Shibahara & Sakai 2001; Shao &
+    Gotoh 2005). |S| = sqrt(2 S:S), S the symmetric part of the velocity gradient
+    L^-1 sum_j V_j (v_j - v_i) (x) grad W_ij over the neighbours with a velocity (renormalised,
+    exact for linear fields, so that a uniform shear gives its |S| next to a free surface too).
+    Walls take no part (their viscous coupling is the no-slip term of :func:`density_pass`);
+    particles outside the PPE have visc 1."""
+    n = pos.shape[0]
+    periodic = px > 0.0 or pz > 0.0
+    for i in nb.prange(n):
+        visc[i] = 1.0
+        if not _in_ppe(kind[i]):
+            continue
+        xi = pos[i, 0]
+        zi = pos[i, 1]
+        m00 = 0.0
+        m01 = 0.0
+        m11 = 0.0
+        uxx = 0.0
+        uxz = 0.0
+        uzx = 0.0
+        uzz = 0.0
+        for s in range(start[i], start[i + 1]):
+            j = nbr[s]
+            if not _in_ppe(kind[j]):
+                continue
+            dx, dz = _sep(xi, zi, pos, j, periodic, px, pz)
+            g = gradw_factor(math.sqrt(dx * dx + dz * dz), h)
+            vj = mass[j] / rho0
+            m00 -= vj * g * dx * dx
+            m01 -= vj * g * dx * dz
+            m11 -= vj * g * dz * dz
+            du = vel[j, 0] - vel[i, 0]
+            dw = vel[j, 1] - vel[i, 1]
+            # sum V (v_j - v_i) grad W, grad W = g (r_i - r_j)
+            uxx += vj * g * du * dx
+            uxz += vj * g * du * dz
+            uzx += vj * g * dw * dx
+            uzz += vj * g * dw * dz
+        det = m00 * m11 - m01 * m01
+        if abs(det) < 1e-12 * max(1e-300, (m00 + m11) * (m00 + m11)):
+            continue
+        a00 = m11 / det
+        a01 = -m01 / det
+        a11 = m00 / det
+        # rows of grad v (d v_a / d x_b) = M^-1 applied to (u_a x), (u_a z)
+        gxx = a00 * uxx + a01 * uxz
+        gxz = a01 * uxx + a11 * uxz
+        gzx = a00 * uzx + a01 * uzz
+        gzz = a01 * uzx + a11 * uzz
+        sxz = 0.5 * (gxz + gzx)
+        smag = math.sqrt(2.0 * (gxx * gxx + gzz * gzz + 2.0 * sxz * sxz))
+        visc[i] = 1.0 + cs2dx2 * smag / nu
 
 
 @nb.njit(cache=True, inline='always')
