@@ -2,7 +2,8 @@
 Sakai 2001; Shao & Gotoh 2005): nu_t = (C_s dx)^2 |S|.
 
 - The strain rate is exact for a linear shear, at a free edge of the water too: on a jittered
-  lattice sheared as u = gamma z, (nu + nu_t)/nu = 1 + (C_s dx)^2 gamma / nu to 1e-9.
+  lattice sheared as u = gamma z, (nu + nu_t)/nu = 1 + (C_s dx)^2 gamma / nu to 1e-9; the
+  particles that the PPE makes free-surface rows (n < 0.95 n0) keep nu.
 - Steady plane Poiseuille flow with the closure against the mixing-length solution of
   d/dz[(nu + l^2 |u'|) u'] = -F, l = C_s dx (integrated here to 1e-6): gap 1 mm, L/dx = 20,
   C_s = 0.5, F = 3.2 m/s^2 (laminar centre-line speed 0.40 m/s, Re = 400, so that nu_t reaches
@@ -20,6 +21,7 @@ import pytest
 from isph_twin import cases
 from isph_twin import params
 from isph_twin.core import geometry as geo
+from isph_twin.core import kernel
 from isph_twin.core import neighbours
 from isph_twin.core import sph
 from isph_twin.core.kernel import SUPPORT
@@ -47,11 +49,24 @@ def test_strain_rate_of_a_linear_shear_is_exact_at_a_free_edge_too():
     mass = np.full(n, rho0 * dx * dx)
     start, nbr, _ = neighbours.neighbour_list(pos, SUPPORT * h, 0.0)
     visc = np.zeros(n)
-    sph.eddy_viscosity(pos, vel, kind, mass, start, nbr, h, 0.0, rho0, (cs * dx) ** 2, nu, visc)
+    sph.eddy_viscosity(pos, vel, kind, mass, start, nbr, h, 0.0, rho0, (cs * dx) ** 2, nu, 0.0,
+                       visc)
     np.testing.assert_allclose(visc, 1.0 + (cs * dx) ** 2 * gamma / nu, rtol=1e-9)
+    # with the free-surface test of the PPE (n < 0.95 n0) the edge rows keep the molecular value
+    nd, lam = np.zeros(n), 0.95 * kernel.lattice_number_density(dx, h)
+    sph.density_pass(pos, vel, kind, mass, np.zeros((n, 2)), start, nbr, h, dx, 0.0, rho0, 1e-4,
+                     True, np.zeros(n), nd, np.zeros(n, np.int64), np.zeros((n, 2)),
+                     np.zeros((n, 4)), np.zeros((n, 4)))
+    sph.eddy_viscosity(pos, vel, kind, mass, start, nbr, h, 0.0, rho0, (cs * dx) ** 2, nu, lam,
+                       visc)
+    edge = nd < lam
+    assert 0 < edge.sum() < n
+    np.testing.assert_allclose(visc[edge], 1.0)
+    np.testing.assert_allclose(visc[~edge], 1.0 + (cs * dx) ** 2 * gamma / nu, rtol=1e-9)
     # a rotation has no strain
     vel = np.column_stack([-pos[:, 1], pos[:, 0]])
-    sph.eddy_viscosity(pos, vel, kind, mass, start, nbr, h, 0.0, rho0, (cs * dx) ** 2, nu, visc)
+    sph.eddy_viscosity(pos, vel, kind, mass, start, nbr, h, 0.0, rho0, (cs * dx) ** 2, nu, 0.0,
+                       visc)
     np.testing.assert_allclose(visc, 1.0, atol=1e-9)
 
 

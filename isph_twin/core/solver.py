@@ -393,8 +393,8 @@ class ISPH:
         visc = None
         if self.sps_cs > 0.0:
             k.eddy_viscosity(st.pos, st.vel, st.kind, st.mass, start, nbr, self.h, self.px,
-                             self.rho0, (self.sps_cs * self.dx) ** 2, self.nu, self.visc,
-                             self.pz)
+                             self.rho0, (self.sps_cs * self.dx) ** 2, self.nu,
+                             self.beta * self.n0, self.visc, self.pz)
             visc = self.visc
         k.density_pass(st.pos, st.vel, st.kind, st.mass, self.nrm, start, nbr, self.h,
                        self.dx, self.px, self.rho0, self.eta2, self.noslip, st.rho,

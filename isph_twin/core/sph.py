@@ -225,22 +225,36 @@ def density_pass(pos, vel, kind, mass, nrm, start, nbr, h, dx0, px, rho0, eta2, 
 
 
 @nb.njit(cache=True, parallel=True)
-def eddy_viscosity(pos, vel, kind, mass, start, nbr, h, px, rho0, cs2dx2, nu, visc, pz=0.0):
+def eddy_viscosity(pos, vel, kind, mass, start, nbr, h, px, rho0, cs2dx2, nu, nd_min, visc,
+                   pz=0.0):
     """Sub-particle-scale (Smagorinsky) eddy viscosity as the ratio visc_i = (nu + nu_t)/nu,
     nu_t = (C_s dx)^2 |S|, ``cs2dx2`` = (C_s dx)^2 (Gotoh, Shibahara & Sakai 2001; Shao &
     Gotoh 2005). |S| = sqrt(2 S:S), S the symmetric part of the velocity gradient
     L^-1 sum_j V_j (v_j - v_i) (x) grad W_ij over the neighbours with a velocity (renormalised,
     exact for linear fields, so that a uniform shear gives its |S| next to a free surface too).
     Walls take no part (their viscous coupling is the no-slip term of :func:`density_pass`);
-    particles outside the PPE have visc 1."""
+    particles outside the PPE have visc 1, and so have the free-surface particles, whose number
+    density (the sum of :func:`density_pass`, bit for bit) is below ``nd_min`` (beta n0, the
+    test of :func:`classify`): their truncated kernel gives a strain rate from one side only,
+    and in the thin runup sheet of a dam break its spikes doubled the wall pressure's
+    fluctuation."""
     n = pos.shape[0]
     periodic = px > 0.0 or pz > 0.0
+    w0 = w_c2(0.0, h)
     for i in nb.prange(n):
         visc[i] = 1.0
         if not _in_ppe(kind[i]):
             continue
         xi = pos[i, 0]
         zi = pos[i, 1]
+        nd = w0
+        for s in range(start[i], start[i + 1]):
+            j = nbr[s]
+            dx, dz = _sep(xi, zi, pos, j, periodic, px, pz)
+            w, _ = w_and_gradw(math.sqrt(dx * dx + dz * dz), h)
+            nd += w
+        if nd < nd_min:
+            continue
         m00 = 0.0
         m01 = 0.0
         m11 = 0.0
