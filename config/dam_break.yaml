@@ -9,3 +9,5 @@ isph_twin:
     output_interval: 0.01   # [s]
     solver:
       dx: 0.001905          # [m] = a/30
+      sps_cs: 0.15          # Smagorinsky eddy viscosity (README: it brings Lobovsky's
+                            # quasi-static wall pressures into the 15 % band at H/dx = 60)

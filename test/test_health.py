@@ -88,18 +88,21 @@ def test_boiling_tank_is_degraded_not_ok():
 
 
 def test_dam_break_to_the_end_T40(tmp_path):
-    """The Martin & Moyce column (a/dx = 30, the shipped configuration) to T = t sqrt(2g/a) = 40
-    (t = 2.2 s): the surge runs up the far wall, splashes, sloshes and settles. Measured
-    (docs/STABILITY.md, 2026-12-18): the run completes; the kinetic + potential energy of the
-    water never exceeds its initial value (max 0.999) and falls to 0.23 of it; the level at
-    T = 40 is within 0.4 % of the hydrostatic level of the water left; 20 particles (1.1 %)
-    splash over the side walls and are removed; no wall crossing, 303 wall-guard corrections
-    in 5,021 steps; status ok. Checked: status not diverged or failed, the energy check
+    """The Martin & Moyce column (a/dx = 30, the shipped configuration, eddy viscosity
+    C_s = 0.15) to T = t sqrt(2g/a) = 40 (t = 2.2 s): the surge runs up the far wall, splashes,
+    sloshes and settles. Measured (2026-12-21): the run completes; the kinetic + potential
+    energy of the water never exceeds its initial value (max 0.999) and falls to 0.86 / 0.30 /
+    0.22 of it at T = 5.6 / 20 / 40; the level at T = 40 is within 0.1 % of the hydrostatic
+    level of the water left; 19 particles (1.1 %) splash over the side walls and are removed;
+    no wall crossing, 181 wall-guard corrections in 4,322 steps; status ok (laminar, C_s = 0,
+    docs/STABILITY.md, 2026-12-18: 0.92 / 0.35 / 0.23, level 0.5 %, 20 removed, 303 corrections
+    in 5,021 steps). Checked: status not diverged or failed, the energy check
     (<= 1.01) held, E(T = 40) < E(T = 20) < E(T = 5.6) < 1, |level - level at rest| <= 5 %,
     at most 2 % of the water left, at most 1 wall crossing (a chaotic splash may differ
     between machines) and at most 0.5 wall-guard corrections per step."""
     s = run_case({'case': 'dam_break', 'duration': 2.2, 'output_interval': 0.01,
-                  'solver.dx': 0.001905}, out_dir=str(tmp_path), progress=False)
+                  'solver.dx': 0.001905, 'solver.sps_cs': 0.15}, out_dir=str(tmp_path),
+                 progress=False)
     assert s['status'] in ('ok', 'degraded'), s['message']
     checks = s['checks']['checks']
     assert checks['energy_ratio']['broken_at'] is None, checks['energy_ratio']
@@ -119,14 +122,14 @@ def test_dam_break_to_the_end_T40(tmp_path):
 
 
 def test_dam_break_to_impact_no_wall_crossing():
-    """The Martin & Moyce column (a/dx = 30) up to the impact on the far wall (t = 0.3 s,
-    T = 5.6): no particle crosses a wall face in any step; the wall guard corrects at most 100
-    particle positions in the ~900 steps (16 measured). The energy check is evaluated on every
-    output and holds (the water lost 8 % of its initial energy by T = 5.6; it gained 3.8 %
-    before the corrector's interior gradient became the adjoint of the PPE divergence, issue
-    12)."""
+    """The Martin & Moyce column (a/dx = 30, C_s = 0.15) up to the impact on the far wall
+    (t = 0.3 s, T = 5.6): no particle crosses a wall face in any step; the wall guard corrects
+    at most 100 particle positions in the ~900 steps. The energy check is evaluated on every
+    output and holds (the water lost 8 % of its initial energy by T = 5.6 without the eddy
+    viscosity; it gained 3.8 % before the corrector's interior gradient became the adjoint of
+    the PPE divergence, issue 12)."""
     s = run_case({'case': 'dam_break', 'duration': 0.3, 'output_interval': 0.01,
-                  'solver.dx': 0.001905}, progress=False)
+                  'solver.dx': 0.001905, 'solver.sps_cs': 0.15}, progress=False)
     checks = s['checks']['checks']
     assert checks['wall_crossings']['worst'] == 0
     assert s['checks']['wall_guard_corrections'] <= 100

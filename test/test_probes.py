@@ -3,14 +3,18 @@
 - Still water against a wall: the force per metre on the tank's side walls is rho g h^2 / 2 and
   the moment about the wall's foot rho g h^3 / 6, within 1 % (h from the water's volume).
 - Dam break in Lobovsky et al.'s (2014) geometry (H = 0.3 m, column 0.6 m, tank 1.61 m; the
-  data shipped in isph_twin/data/), H/dx = 30, probes on the far wall at z = 30 and 80 mm,
+  data shipped in isph_twin/data/), H/dx = 60, with the shipped dam break's eddy viscosity
+  (solver.sps_cs = 0.15, config/dam_break.yaml), probes on the far wall at z = 30 and 80 mm,
   sampled every step by ``isph-twin run``'s probes.csv: the arrival of the first impact
-  (p first above 0.1 rho g H) within 0.2 in T = t sqrt(g/H). The issue's other two bands, the
-  quasi-static level (mean over 3.3 <= T <= 5.5) within 15 % and the time of the second peak
-  (the largest p in 5.5 <= T <= 6.5) within 0.3, are not met yet: they are a strict xfail with
-  the measured figures (it fails the suite the day they pass, so that it is promoted). The
-  impact peak itself is reported, not tested (it is noisy in the experiment, whose paper gives
-  statistics over 100 repetitions).
+  (p first above 0.1 rho g H) within 0.2 in T = t sqrt(g/H), and the quasi-static level (the
+  mean over 3.3 <= T <= 5.5) within 15 % (measured 0.57 and 0.47 against 0.59 and 0.52; the
+  laminar model gives 0.79 and 0.34 at this resolution, 0.81 and 0.31 at H/dx = 30, and the
+  closure at H/dx = 30 gives 0.68 and 0.37: the band is met at H/dx = 60 only). The time of
+  the second peak (the largest p in 5.5 <= T <= 6.5) within 0.3 is not met reliably (6.30 and
+  6.30 against 5.95 and 5.99; it moves by 0.1-0.5 with any change of the flow's details): a
+  non-strict xfail. The impact peak itself is reported, not tested (it is noisy in the
+  experiment too, whose paper gives statistics over 100 repetitions), and so is the
+  fluctuation in the quasi-static window (standard deviation 0.4 rho g H; README).
 """
 
 import csv
@@ -67,7 +71,7 @@ def test_still_water_force_and_moment_on_the_walls(still_tank):
 
 
 LOBOVSKY = {'dam_break.width': 0.6, 'dam_break.height_ratio': 0.5,
-            'dam_break.tank_length': 1.61 / 0.6, 'solver.dx': 0.01,
+            'dam_break.tank_length': 1.61 / 0.6, 'solver.dx': 0.005, 'solver.sps_cs': 0.15,
             'probes.points': '1.61,0.03; 1.61,0.08', 'output_interval': 0.1}
 
 
@@ -104,17 +108,24 @@ def test_dam_break_first_impact_arrives_on_time(lobovsky, k, name):
     assert abs(a_m - a_e) <= 0.2, (a_m, a_e)
 
 
-@pytest.mark.xfail(strict=True, reason='open (issue 16 / issue 12 item 3): after the impact the '
-                   'model piles less water at the wall than the experiment; quasi-static level '
-                   'at H/dx = 30 (60): P3 0.81 (0.79), P4 0.31 (0.34) against 0.59 and 0.52; '
-                   'second peak at T = 6.22 (6.48) and 6.33 (6.48) against 5.95 and 5.99')
 @pytest.mark.parametrize('k, name', [(0, 'lobovsky_p3'), (1, 'lobovsky_p4')])
-def test_dam_break_quasi_static_level_and_second_peak(lobovsky, k, name):
-    s, T, p = lobovsky
+def test_dam_break_quasi_static_level(lobovsky, k, name):
+    _, T, p = lobovsky
     Te, pe = validation_data.load(name)
-    _, q_m, s_m = _features(T, p[:, k])
-    _, q_e, s_e = _features(Te, pe)
+    _, q_m, _ = _features(T, p[:, k])
+    _, q_e, _ = _features(Te, pe)
     assert q_m == pytest.approx(q_e, rel=0.15), (q_m, q_e)
+
+
+@pytest.mark.xfail(strict=False, reason='open (issue 16 / issue 12 item 3): the second peak '
+                   'comes 0.3-0.35 late (T = 6.30 and 6.30 against 5.95 and 5.99 at H/dx = 60 '
+                   'with C_s = 0.15) and moves by 0.1-0.5 with any change of the flow')
+@pytest.mark.parametrize('k, name', [(0, 'lobovsky_p3'), (1, 'lobovsky_p4')])
+def test_dam_break_second_peak(lobovsky, k, name):
+    _, T, p = lobovsky
+    Te, pe = validation_data.load(name)
+    _, _, s_m = _features(T, p[:, k])
+    _, _, s_e = _features(Te, pe)
     assert abs(s_m - s_e) <= 0.3, (s_m, s_e)
 
 

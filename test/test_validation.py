@@ -17,6 +17,9 @@ from isph_twin.core import neighbours
 from isph_twin.core import sph
 from isph_twin.core.health import WaterChecks
 
+# the shipped dam break's eddy viscosity (config/dam_break.yaml)
+SPS_CS = 0.15
+
 
 def _cfg(**kw):
     cfg = params.defaults()
@@ -80,7 +83,7 @@ def test_dam_break_front():
     raw time axis: the model's front runs 10-22 % ahead from T = 1 on (see README); shifted by
     one time offset (measured: dT = 0.3) it matches Martin & Moyce within 5 % (2.4 % measured)."""
     a = 0.05715
-    case = cases.build('dam_break', _cfg(solver__dx=a / 20))
+    case = cases.build('dam_break', _cfg(solver__dx=a / 20, solver__sps_cs=SPS_CS))
     rows = []
     while True:
         case.model.step()
@@ -184,7 +187,7 @@ def test_dam_break_stays_coherent_through_impact():
     particle shifting the flow breaks into a spray here (interior voids, everything flagged as
     surface, P = 0 everywhere)."""
     a = 0.05715
-    case = cases.build('dam_break', _cfg(solver__dx=a / 20))
+    case = cases.build('dam_break', _cfg(solver__dx=a / 20, solver__sps_cs=SPS_CS))
     m = case.model
     while case.observe(m)['T'] < 5.0:
         m.step()
