@@ -141,6 +141,15 @@ class Peaks:
             if self.min[n] is None or v < self.min[n][0]:
                 self.min[n] = (v, float(t))
 
+    def state_dict(self):
+        """The extremes as plain data ({'max': {name: (value, t) or None}, 'min': ...}), a copy
+        (the state protocol: a snapshot holds it, :meth:`load_state_dict` takes it back)."""
+        return {'max': dict(self.max), 'min': dict(self.min)}
+
+    def load_state_dict(self, d):
+        self.max = {n: d['max'].get(n) for n in self.names}
+        self.min = {n: d['min'].get(n) for n in self.names}
+
     def report(self):
         """{name: {max, t_at_max, min, t_at_min}} (None where nothing was seen)."""
         out = {}

@@ -216,11 +216,11 @@ class Twin:
         PPE hierarchy is not kept and is set up again after a restore), and of the load peaks
         (the steps after the snapshot are taken back with the state)."""
         snap = copy.deepcopy(self.state_dict())
-        snap['load_peaks'] = copy.deepcopy(self.load_peaks)
+        snap['load_peaks'] = self.load_peaks.state_dict()
         return snap
 
     def restore(self, snap):
         """Return to a :meth:`snapshot`."""
         self.load_state_dict(snap)
         if 'load_peaks' in snap:
-            self.load_peaks = copy.deepcopy(snap['load_peaks'])
+            self.load_peaks.load_state_dict(snap['load_peaks'])
