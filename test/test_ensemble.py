@@ -145,14 +145,29 @@ def test_an_output_folder_of_another_spec_is_refused(tmp_path):
 
 
 # --------------------------------------------------------------- a local cluster, one killed
+def _run_with_killer(spec, out, killer, stop, workers):
+    """Run ``spec`` into ``out`` on a new LocalCluster of ``workers`` while ``killer`` runs in a
+    thread (until ``stop`` is set, after the run); returns run_ensemble's result."""
+    from isph_twin.ensemble import engine
+    client, cluster = engine.open_client(workers=workers)
+    thread = threading.Thread(target=killer, daemon=True)
+    thread.start()
+    try:
+        return engine.run_ensemble(spec, out, client=client, progress=False,
+                                   echo=lambda msg: None)
+    finally:
+        stop.set()
+        thread.join()
+        client.close()
+        cluster.close()
+
+
 @pytest.fixture(scope='module')
 def local_run(tmp_path_factory):
     """The quick ensemble on a 2-worker LocalCluster; the worker running the first member seen
     stepping is killed (SIGKILL) while it runs."""
-    from isph_twin.ensemble import engine
     spec = ens_spec.load_spec(QUICK)
     out = str(tmp_path_factory.mktemp('local'))
-    client, cluster = engine.open_client(workers=2)
     killed, stop = {}, threading.Event()
 
     def killer():
@@ -168,16 +183,7 @@ def local_run(tmp_path_factory):
                     return
             time.sleep(0.05)
 
-    thread = threading.Thread(target=killer, daemon=True)
-    thread.start()
-    try:
-        res = engine.run_ensemble(spec, out, client=client, progress=False,
-                                  echo=lambda msg: None)
-    finally:
-        stop.set()
-        thread.join()
-        client.close()
-        cluster.close()
+    res = _run_with_killer(spec, out, killer, stop, workers=2)
     return {'spec': spec, 'out': out, 'res': res, 'killed': killed}
 
 
@@ -203,7 +209,6 @@ def test_a_member_whose_worker_is_lost_after_every_retry_is_recorded_as_lost(tmp
     the member is recorded as 'lost' (failure.json), the other member completes, and the
     aggregate lists the lost one as not completed."""
     import dask
-    from isph_twin.ensemble import engine
     doc = _quick_doc(grid={'forcing.factor': [1.0, 1.2]})
     doc['storms'][0]['duration'] = 1.0
     spec = ens_spec.normalize(doc, CONFIG)
@@ -226,17 +231,7 @@ def test_a_member_whose_worker_is_lost_after_every_retry_is_recorded_as_lost(tmp
             time.sleep(0.02)
 
     with dask.config.set({'distributed.scheduler.allowed-failures': 0}):
-        client, cluster = engine.open_client(workers=2)
-        thread = threading.Thread(target=killer, daemon=True)
-        thread.start()
-        try:
-            res = engine.run_ensemble(spec, out, client=client, progress=False,
-                                      echo=lambda msg: None)
-        finally:
-            stop.set()
-            thread.join()
-            client.close()
-            cluster.close()
+        res = _run_with_killer(spec, out, killer, stop, workers=2)
     assert len(killed) == 1, killed           # allowed-failures + 1 losses, then KilledWorker
     assert res['counts'] == {'ok': 1, 'lost': 1}, res['counts']
     fail = _json(os.path.join(out, 'kamaishi-000', 'failure.json'))
