@@ -102,7 +102,9 @@ def test_peaks_keep_extremes_with_their_times():
 def test_load_extremes_are_sampled_after_every_step():
     """A sea level raised for one step between outputs: the twin's load peaks hold its load,
     rho g eta^2 / 2 on the sea face, at that step's time although nothing observed it; a
-    rollback to a snapshot takes back the peaks of the steps after it."""
+    rollback to a snapshot takes back the peaks of the steps after it; the level of the
+    configuration at the build is not a sample (the Kamaishi run's force maximum was the twin
+    file's level at t = 0 before the first input, until this was fixed)."""
     from isph_twin.twin.twin import Twin
     cfg = params.defaults()
     cfg.update({'case': 'seawall_overflow', 'solver.dx': 0.02, 'seawall.land_length': 0.6,
@@ -127,9 +129,13 @@ def test_load_extremes_are_sampled_after_every_step():
         rg * 0.19 ** 2 / 2, rel=1e-5)
     tw.restore(snap)
     assert tw.load_peaks.report()['seawall_fx_sea'] == rep
+    # a reset clears them; the first step samples the start with the input then in force
     tw.reset()
-    assert tw.load_peaks.report()['seawall_fx_sea']['max'] == pytest.approx(
-        rg * 0.15 ** 2 / 2, rel=1e-5)
+    assert tw.load_peaks.report()['seawall_fx_sea']['max'] is None
+    tw.set_water_level(0.17)
+    tw.step()
+    rep = tw.load_peaks.report()['seawall_fx_sea']
+    assert rep['max'] == pytest.approx(rg * 0.17 ** 2 / 2, rel=1e-5) and rep['t_at_max'] == 0.0
 
 
 def test_offline_run_writes_the_loads_to_series_summary_mcap_and_rerun(tmp_path):
