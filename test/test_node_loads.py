@@ -9,7 +9,7 @@ probes on the landward face, recording MCAP and Rerun, driven by sea levels belo
 - ``piping_safety_factor`` (std_msgs/Float64): the cap, 100, with no seepage;
 - ``probe_pressure_<k>`` (sensor_msgs/FluidPressure): a dry probe reads the atmosphere;
 - the diagnostics carry the load's maximum with its time; the bag and the .rrd hold the new
-  topics and series;
+  topics and series, and ``mcap2rrd`` turns the bag's load topics into the same series;
 - bad probe points and out-of-range load parameters stop the node at start-up (exit 2) with
   the reason;
 - the worker without DDS (:class:`isph_twin.ros.driver.Runner`): publish_loads gets the
@@ -19,6 +19,7 @@ probes on the landward face, recording MCAP and Rerun, driven by sea levels belo
 
 import signal
 
+import numpy as np
 import pytest
 
 from isph_twin.io import bagio
@@ -209,3 +210,19 @@ def test_node_publishes_records_and_logs_the_wall_load(client, tmp_path):
     for name in ('seawall_fx', 'seawall_moment', 'exit_gradient', 'piping_safety_factor',
                  'probe_0'):
         assert len(rec[f'/series/{name}']['sim_time']) >= 2, name
+
+    # the bag as a Rerun recording: the load series come from the load topics themselves
+    from isph_twin.io import mcap2rrd
+    mcap2rrd.convert(str(bag_dir), tmp_path / 'conv.rrd')
+    conv = read_recording(str(tmp_path / 'conv.rrd'))
+    stamps = [ros_conv.stamp_to_ns(m.header.stamp) * 1e-9 for m in loads]
+    for name, values in (('seawall_fx', [m.wrench.force.x for m in loads]),
+                         ('seawall_moment', [m.wrench.torque.y for m in loads])):
+        series = conv[f'/series/{name}']
+        assert np.allclose(series['sim_time'], stamps, atol=1e-9), name
+        assert np.allclose(np.ravel(series['components']['Scalars:scalars']), values), name
+    probe = np.ravel(conv['/series/probe_pressure_1']['components']['Scalars:scalars'])
+    assert probe.size >= 2 and np.all(probe == 101325.0)          # dry: the atmosphere
+    piping = np.ravel(conv['/series/piping_safety_factor']['components']['Scalars:scalars'])
+    assert piping.size == sum(m.topic == '/piping_safety_factor' for m in msgs)
+    assert np.all(piping == 100.0)

@@ -17,6 +17,14 @@ part of the topic name, so a namespaced node's bag converts too:
 - ``.../diagnostics`` (diagnostic_msgs/DiagnosticArray): every numeric value as
   ``series/<key>`` (real_time_factor, ppe_iterations, ...) at its ``sim_time`` value if it has
   one, else at the header stamp; a ``step`` value sets the step timeline;
+- ``.../seawall_load`` (geometry_msgs/WrenchStamped): ``series/seawall_fx`` = force.x,
+  ``seawall_fz`` = force.z, ``seawall_moment`` = torque.y at its stamp (the node's load topic,
+  at node.load_rate; the diagnostics' copies of these three are then left out);
+- ``.../piping_safety_factor`` (std_msgs/Float64): ``series/piping_safety_factor`` at the
+  latest stamp seen (no header; the diagnostics' copy is then left out);
+- ``.../probe_pressure_<k>`` (sensor_msgs/FluidPressure): ``series/probe_pressure_<k>``, the
+  published absolute pressure [Pa] at its stamp (the diagnostics carry the gauge value as
+  ``probe_<k>``, as the live recording does);
 - any visualization_msgs/MarkerArray: LINE_STRIP markers as static geometry (``ns`` names).
 
 BAG is one ``.mcap`` file or a rosbag2 folder (its ``metadata.yaml`` lists the files in order;
@@ -40,7 +48,15 @@ TOPICS = {'particles': 'sensor_msgs/msg/PointCloud2',
           'scour_depth_stamped': 'geometry_msgs/msg/PointStamped',
           'water_level': 'geometry_msgs/msg/PointStamped',
           'inflow': 'geometry_msgs/msg/TwistStamped',
-          'diagnostics': 'diagnostic_msgs/msg/DiagnosticArray'}
+          'diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+          'seawall_load': 'geometry_msgs/msg/WrenchStamped',
+          'piping_safety_factor': 'std_msgs/msg/Float64'}
+# one topic per probe: probe_pressure_0, probe_pressure_1, ...
+PROBE_PREFIX = 'probe_pressure_'
+PROBE_TYPE = 'sensor_msgs/msg/FluidPressure'
+# the series a load topic carries, which the diagnostics then do not
+_FROM_TOPIC = {'seawall_load': ('seawall_fx', 'seawall_fz', 'seawall_moment'),
+               'piping_safety_factor': ('piping_safety_factor',)}
 MARKERS = 'visualization_msgs/msg/MarkerArray'
 LINE_STRIP = 4                      # visualization_msgs/Marker.LINE_STRIP
 _TOL_NS = 1000                      # stamps this close are the same instant
@@ -53,6 +69,9 @@ def _role(topic, schema):
     base = topic.rstrip('/').rsplit('/', 1)[-1]
     if TOPICS.get(base) == schema:
         return base
+    if (schema == PROBE_TYPE and base.startswith(PROBE_PREFIX)
+            and base[len(PROBE_PREFIX):].isdigit()):
+        return 'probe_pressure'
     return None
 
 
@@ -162,6 +181,7 @@ def convert(bag, out, fps=0.0, color_by='kind', dx=None, margin=0.05, log=None):
                      close_timeout=60.0)
     counts = {r: 0 for r in sorted(roles)}
     stamped_scour = 'scour_depth_stamped' in roles
+    from_topics = {k for r in roles for k in _FROM_TOPIC.get(r, ())}
     state = {'t': 0, 'step': None, 'frames': 0}
     pending = [None]                 # (stamp_ns, particles)
     bed = [None]                     # (stamp_ns, (x, zb, zb0))
@@ -185,7 +205,7 @@ def convert(bag, out, fps=0.0, color_by='kind', dx=None, margin=0.05, log=None):
 
     try:
         for path, channels in chans:
-            for role, _topic, _log_ns, msg in _messages(path, channels):
+            for role, topic, _log_ns, msg in _messages(path, channels):
                 counts[role] += 1
                 if role == 'markers':
                     _markers(lg, msg)
@@ -194,7 +214,7 @@ def convert(bag, out, fps=0.0, color_by='kind', dx=None, margin=0.05, log=None):
                     for status in msg.status:
                         for kv in status.values:
                             v = _number(kv.value)
-                            if v is not None:
+                            if v is not None and kv.key not in from_topics:
                                 values[kv.key] = v
                     ns = _stamp_ns(msg)
                     if 'sim_time' in values:
@@ -208,6 +228,9 @@ def convert(bag, out, fps=0.0, color_by='kind', dx=None, margin=0.05, log=None):
                     if not stamped_scour:
                         lg.log_scalars(state['t'] * 1e-9, step_now(),
                                        {'scour_depth': float(msg.data)})
+                elif role == 'piping_safety_factor':
+                    lg.log_scalars(state['t'] * 1e-9, step_now(),
+                                   {'piping_safety_factor': float(msg.data)})
                 else:
                     ns = _stamp_ns(msg)
                     advance(ns)
@@ -221,6 +244,14 @@ def convert(bag, out, fps=0.0, color_by='kind', dx=None, margin=0.05, log=None):
                         lg.log_scalars(t, step_now(), {'scour_depth': float(msg.point.z)})
                     elif role == 'water_level':
                         lg.log_scalars(t, step_now(), {'water_level': float(msg.point.z)})
+                    elif role == 'seawall_load':
+                        w = msg.wrench
+                        lg.log_scalars(t, step_now(), {'seawall_fx': float(w.force.x),
+                                                       'seawall_fz': float(w.force.z),
+                                                       'seawall_moment': float(w.torque.y)})
+                    elif role == 'probe_pressure':
+                        name = topic.rstrip('/').rsplit('/', 1)[-1]
+                        lg.log_scalars(t, step_now(), {name: float(msg.fluid_pressure)})
                     elif role == 'inflow':
                         v = msg.twist.linear
                         lg.log_scalars(t, step_now(), {'inflow': float(
