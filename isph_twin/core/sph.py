@@ -248,13 +248,6 @@ def eddy_viscosity(pos, vel, kind, mass, start, nbr, h, px, rho0, cs2dx2, nu, nd
         xi = pos[i, 0]
         zi = pos[i, 1]
         nd = w0
-        for s in range(start[i], start[i + 1]):
-            j = nbr[s]
-            dx, dz = _sep(xi, zi, pos, j, periodic, px, pz)
-            w, _ = w_and_gradw(math.sqrt(dx * dx + dz * dz), h)
-            nd += w
-        if nd < nd_min:
-            continue
         m00 = 0.0
         m01 = 0.0
         m11 = 0.0
@@ -264,10 +257,13 @@ def eddy_viscosity(pos, vel, kind, mass, start, nbr, h, px, rho0, cs2dx2, nu, nd
         uzz = 0.0
         for s in range(start[i], start[i + 1]):
             j = nbr[s]
+            dx, dz = _sep(xi, zi, pos, j, periodic, px, pz)
+            r = math.sqrt(dx * dx + dz * dz)
+            w, _ = w_and_gradw(r, h)          # as density_pass sums it, bit for bit
+            nd += w
             if not _in_ppe(kind[j]):
                 continue
-            dx, dz = _sep(xi, zi, pos, j, periodic, px, pz)
-            g = gradw_factor(math.sqrt(dx * dx + dz * dz), h)
+            g = gradw_factor(r, h)
             vj = mass[j] / rho0
             m00 -= vj * g * dx * dx
             m01 -= vj * g * dx * dz
@@ -279,6 +275,8 @@ def eddy_viscosity(pos, vel, kind, mass, start, nbr, h, px, rho0, cs2dx2, nu, nd
             uxz += vj * g * du * dz
             uzx += vj * g * dw * dx
             uzz += vj * g * dw * dz
+        if nd < nd_min:
+            continue
         det = m00 * m11 - m01 * m01
         if abs(det) < 1e-12 * max(1e-300, (m00 + m11) * (m00 + m11)):
             continue
