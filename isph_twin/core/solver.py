@@ -65,10 +65,9 @@ class State:
 
     def __post_init__(self):
         n = self.pos.shape[0]
-        self.pos = np.ascontiguousarray(self.pos, dtype=np.float64)
-        self.vel = np.ascontiguousarray(self.vel, dtype=np.float64)
-        self.kind = np.ascontiguousarray(self.kind, dtype=np.int8)
-        self.mass = np.ascontiguousarray(self.mass, dtype=np.float64)
+        for name in ('pos', 'vel', 'kind', 'mass'):
+            setattr(self, name, np.ascontiguousarray(getattr(self, name),
+                                                     dtype=self.LAYOUT[name][1]))
         if self.p is None:
             self.p = np.zeros(n)
         if self.rho is None:
@@ -84,7 +83,18 @@ class State:
     def n(self):
         return self.pos.shape[0]
 
-    FIELDS = ('pos', 'vel', 'kind', 'mass', 'p', 'rho', 'eps', 'ids', 'normal')
+    # every per-particle array, declared once: (columns, dtype), 0 columns for a 1-D array;
+    # the checkpoint's file checks read it (shape(name, n))
+    LAYOUT = {'pos': (2, np.float64), 'vel': (2, np.float64), 'kind': (0, np.int8),
+              'mass': (0, np.float64), 'p': (0, np.float64), 'rho': (0, np.float64),
+              'eps': (0, np.float64), 'ids': (0, np.int64), 'normal': (2, np.float64)}
+    FIELDS = tuple(LAYOUT)
+
+    @classmethod
+    def shape(cls, name, n):
+        """The shape of the array ``name`` for ``n`` particles."""
+        cols = cls.LAYOUT[name][0]
+        return (n, cols) if cols else (n,)
 
     def permute(self, order):
         """Re-order (or, with a shorter index array, select) the particles."""

@@ -251,18 +251,15 @@ def _need(meta, path, *keys, types=dict):
 
 def _state_from(meta, arrays, path):
     n = _need(meta, path, 'n_particles', types=int)
-    shapes = {'pos': (n, 2), 'vel': (n, 2), 'kind': (n,), 'mass': (n,), 'p': (n,),
-              'rho': (n,), 'eps': (n,), 'ids': (n,), 'normal': (n, 2)}
-    dtypes = {'kind': np.int8, 'ids': np.int64}
     fields = {}
     for name in State.FIELDS:
         a = arrays.get(f'state.{name}')
         if a is None:
             raise CheckpointError(f'{path}: array state.{name} missing')
-        if a.shape != shapes[name] or a.dtype != dtypes.get(name, np.float64):
+        shape, dtype = State.shape(name, n), np.dtype(State.LAYOUT[name][1])
+        if a.shape != shape or a.dtype != dtype:
             raise CheckpointError(f'{path}: state.{name} has shape {a.shape} and type '
-                                  f'{a.dtype}, expected {shapes[name]} '
-                                  f'{np.dtype(dtypes.get(name, np.float64))}')
+                                  f'{a.dtype}, expected {shape} {dtype}')
         fields[name] = np.array(a, copy=True)
     if not all(np.isfinite(fields[k]).all() for k in ('pos', 'vel', 'p', 'mass', 'eps')):
         raise CheckpointError(f'{path}: the particle state is not finite')
