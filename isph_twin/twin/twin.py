@@ -79,11 +79,10 @@ class Twin:
         self.steps = 0
         self.idle_steps = 0
         # the extremes of the load and seepage outputs, sampled after every step and, at the
-        # first step, before it with the input then in force (not at the build, whose input
-        # is the configuration's, not the run's): an output, not state, but a rollback
-        # (restore) takes them back with the state
+        # first step (steps == 0), before it with the input then in force (not at the build,
+        # whose input is the configuration's, not the run's): an output, not state, but a
+        # rollback (restore) takes them back with the state
         self.load_peaks = Peaks(LOAD_KEYS)
-        self._peaks_started = False
 
     # ------------------------------------------------------------------ properties
     @property
@@ -131,9 +130,8 @@ class Twin:
     def step(self):
         """Advance one step; raises SimulationDiverged when the model diverges."""
         t0 = time.perf_counter()
-        if not self._peaks_started:
+        if self.steps == 0:
             self.load_peaks.add(self.t, self.case.loads())
-            self._peaks_started = True
         r = self.case.step()
         self.load_peaks.add(self.t, self.case.loads())
         self.steps += 1
@@ -221,12 +219,11 @@ class Twin:
         PPE hierarchy is not kept and is set up again after a restore), and of the load peaks
         (the steps after the snapshot are taken back with the state)."""
         snap = copy.deepcopy(self.state_dict())
-        snap['load_peaks'] = (self.load_peaks.state_dict(), self._peaks_started)
+        snap['load_peaks'] = self.load_peaks.state_dict()
         return snap
 
     def restore(self, snap):
         """Return to a :meth:`snapshot`."""
         self.load_state_dict(snap)
         if 'load_peaks' in snap:
-            peaks, self._peaks_started = snap['load_peaks']
-            self.load_peaks.load_state_dict(peaks)
+            self.load_peaks.load_state_dict(snap['load_peaks'])
