@@ -17,7 +17,7 @@ RUN_ENV := NUMBA_CACHE_DIR=$(CURDIR)/.numba_cache \
 # as MCAP and Rerun. DEMO_WINDOW= runs the whole 3.2-hour record (not timed; far longer).
 DEMO_WINDOW ?= --bag-start 1465 --duration 30
 
-# The main job through the ROS 2 node: isph-twin node (seawall twin, input-stamp pacing,
+# The main job through the ROS 2 node: isph-twin node (seawall twin, realtime pacing,
 # ROS_DOMAIN_ID 61 on localhost) fed by isph-twin replay of bags/kamaishi_2011 from 1465 s for
 # 20 s of bag time; leaves out/main_job/{summary.json, mcap/, run.rrd, checkpoints/, *.log}.
 MAIN_JOB_WINDOW ?= --start 1465 --duration 20

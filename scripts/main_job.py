@@ -2,18 +2,22 @@
 """The main job through the ROS 2 node (issue 5, section 5): ``make main-job``.
 
 1. starts ``isph-twin node`` on localhost (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST,
-   ROS_DOMAIN_ID 61) with the seawall twin (config/seawall_overflow_twin.yaml), input-stamp
-   pacing (``node.pacing: input``: the model runs as fast as it can, never past the newest
-   water-level stamp), recording its inputs and outputs as MCAP (OUT/mcap), a Rerun recording
-   (OUT/run.rrd) and a checkpoint at shutdown (OUT/checkpoints);
+   ROS_DOMAIN_ID 61) with the seawall twin (config/seawall_overflow_twin.yaml), the node's
+   default realtime pacing (``--pacing realtime``: the model follows the input clock, the
+   newest stamp plus the time since it arrived, with the level held after the newest sample,
+   as a live twin must; ``--pacing input``: never past the newest stamp, so the forcing is
+   the offline run's interpolation but the lag grows to the 5-s sample spacing), recording
+   its inputs and outputs as MCAP (OUT/mcap), a Rerun recording (OUT/run.rrd) and a
+   checkpoint at shutdown (OUT/checkpoints);
 2. replays ``/water_level`` of bags/kamaishi_2011 into it with ``isph-twin replay`` from
    --start (default 1465 s after the bag's first sample: the sea reaches the 6 m crest at
    1469 s) for --duration seconds of bag time (default 20; the samples are 5 s apart, the one
-   at the end of the window is included) at --rate (default 1, real time);
+   at the end of the window is included) at --rate (default 1, real time), --settle seconds
+   after the replay sees the node's subscription;
 3. waits until the model has caught up with the last sample (lag under one time step), stops
    the node with SIGTERM (it closes the MCAP and the .rrd and writes its checkpoint) and writes
-   OUT/summary.json: maximum scour depth, real-time factor, lag, input and output counts, wall
-   times, file sizes.
+   OUT/summary.json: maximum scour depth, real-time factor, lag behind the newest stamp and
+   behind the input clock, input and output counts, wall times, file sizes.
 
 Run from the repository root (what ``make main-job`` does):
 
@@ -63,6 +67,16 @@ def main(argv=None):
     ap.add_argument('--duration', type=float, default=20.0, help='bag time to replay [s]')
     ap.add_argument('--rate', type=float, default=1.0, help='replay rate')
     ap.add_argument('--timeout', type=float, default=1800.0, help='give up after [s]')
+    ap.add_argument('--settle', type=float, default=2.0,
+                    help='seconds the replay waits after it sees the subscriber, before the '
+                    'first sample (discovery completes both ways; without it the first '
+                    'sample reached the node about 1 s late, a lag that the input clock kept '
+                    'until the second sample)')
+    ap.add_argument('--pacing', choices=('realtime', 'input'), default='realtime',
+                    help='node.pacing: realtime (the model follows the input clock, the '
+                    'level held after the newest sample) or input (never past the newest '
+                    'stamp: the forcing interpolated as offline, lag up to the sample '
+                    'spacing)')
     a = ap.parse_args(argv)
     os.environ.update(_env())        # this process's client joins the same domain
     import node_client as nc
@@ -79,7 +93,7 @@ def main(argv=None):
     node = nc.NodeProcess(['--config', CONFIG, '--mcap', os.path.join(out, 'mcap'),
                            '--rerun', os.path.join(out, 'run.rrd'),
                            '--checkpoint-dir', os.path.join(out, 'checkpoints'),
-                           '--ros-args', '-p', 'node.pacing:=input',
+                           '--ros-args', '-p', f'node.pacing:={a.pacing}',
                            '-p', 'node.lag_warn:=1000.0', '-p', 'node.input_timeout:=0.0',
                            '-p', 'checkpoint.every:=0.0'],
                           DOMAIN, os.path.join(out, 'node.log'))
@@ -104,7 +118,7 @@ def main(argv=None):
         replay = subprocess.Popen(
             [sys.executable, '-m', 'isph_twin.cli', 'replay', BAG, '--start', repr(a.start),
              '--duration', repr(a.duration + 1e-3), '--rate', repr(a.rate), '--topics',
-             '/water_level', '--wait-subscribers', '30'],
+             '/water_level', '--wait-subscribers', '30', '--delay', repr(a.settle)],
             cwd=ROOT, env=_env(), stdout=replay_log, stderr=subprocess.STDOUT)
         t_replay = time.monotonic()
 
@@ -137,6 +151,8 @@ def main(argv=None):
     sim_t = _num(last['sim_time'])
     t_first = running[0][0] if running else t_replay
     lags = [_num(d[2].get('lag')) for d in running if _num(d[2].get('lag')) is not None]
+    clock_lags = [_num(d[2].get('lag_clock')) for d in running
+                  if _num(d[2].get('lag_clock')) is not None]
     problems = []
     with bagio.open_bag(os.path.join(out, 'mcap'), warn=problems.append) as bag:
         topics = {n: t.count for n, t in bag.topics.items()}
@@ -152,7 +168,7 @@ def main(argv=None):
         'config': os.path.relpath(CONFIG, ROOT),
         'bag': os.path.relpath(BAG, ROOT),
         'window': {'bag_start_s': a.start, 'duration_s': a.duration, 'replay_rate': a.rate},
-        'ros_domain_id': DOMAIN, 'discovery': 'LOCALHOST', 'pacing': 'input',
+        'ros_domain_id': DOMAIN, 'discovery': 'LOCALHOST', 'pacing': a.pacing,
         'status': last.get('state'), 'node_exit_code': code, 'replay_exit_code': replay_code,
         'simulated_time_s': sim_t,
         'max_scour_depth_m': _num(last.get('max_scour_depth')),
@@ -163,7 +179,13 @@ def main(argv=None):
                         'first_input_to_caught_up': round(t_done - t_first, 1),
                         'shutdown': round(t_end - t_done, 1)},
         'real_time_factor': round(sim_t / (t_done - t_first), 4) if sim_t else None,
+        # behind the newest stamp (what input pacing bounds) and behind the input clock (the
+        # newest stamp plus the time since it arrived: what realtime pacing follows)
         'lag_s': {'max': max(lags) if lags else None, 'final': _num(last.get('lag'))},
+        'lag_clock_s': {'max': max(clock_lags) if clock_lags else None,
+                        'median': (sorted(clock_lags)[len(clock_lags) // 2]
+                                   if clock_lags else None),
+                        'final': _num(last.get('lag_clock'))},
         'inputs': {'accepted': int(last['accepted_inputs']),
                    'rejected': int(last['rejected_inputs']),
                    'dropped': int(last['dropped_inputs']),

@@ -318,6 +318,41 @@ def test_runner_realtime_pacing_stops_at_the_input_clock(twin):
     assert 'no inflow for 30' in message
 
 
+def test_runner_realtime_pacing_idles_up_to_the_input_clock(twin):
+    """Nothing flows (zero inflow, water at rest), idle interval 1 s as in the seawall twin:
+    the idle jumps end at the input clock instead of running whole intervals ahead of it and
+    then trailing it by up to one interval (2.0 s at a clock of 2.5 s): the model stays within
+    driver.IDLE_PACE_S behind the clock, never ahead, in at most 20 passes per clock second."""
+    clock = Clock(T0)
+    r, log, sink = _runner(twin, clock, **{'node.pacing': 'realtime'})
+    kept = twin.case.idle_interval
+    twin.case.idle_interval = 1.0
+    try:
+        _inflow(r, T0, 0.0, clock)
+        for advance in (2.5, 0.3, 10.0):
+            clock.ns += round(advance * S)
+            for _ in range(300):
+                n = r.steps
+                r.iterate()
+                if r.steps == n:         # at the clock: it waits (each wait sleeps)
+                    break
+            lag = r.report()[2]['lag_clock']
+            assert 0.0 <= lag < driver.IDLE_PACE_S
+        assert r.idle_steps == r.steps and r.steps <= 20 * 12.8 + 3
+        # the flow starts: real steps again, still never ahead of the clock
+        _inflow(r, clock.ns, -1.0, clock)
+        clock.ns += S // 10
+        for _ in range(300):
+            n = r.steps
+            r.iterate()
+            if r.steps == n:
+                break
+        assert r.idle_steps < r.steps
+        assert -1e-9 <= r.report()[2]['lag_clock'] < 0.01
+    finally:
+        twin.case.idle_interval = kept
+
+
 def test_runner_input_pacing_stops_at_the_newest_stamp(twin):
     clock = Clock(T0)
     r, log, sink = _runner(twin, clock, **{'node.pacing': 'input'})
@@ -396,7 +431,7 @@ def test_runner_reports_divergence_and_reset_recovers(twin, monkeypatch):
     r.iterate()
     good = len(sink.out)
 
-    def boom():
+    def boom(idle_until=None):
         raise SimulationDiverged('non-finite velocity at particle 7')
     monkeypatch.setattr(twin, 'step', boom)
     r.iterate()
@@ -417,7 +452,7 @@ def test_worker_survives_an_unexpected_exception(twin, monkeypatch):
     clock = Clock(T0)
     r, log, sink = _runner(twin, clock, **{'node.pacing': 'free'})
 
-    def bug():
+    def bug(idle_until=None):
         raise KeyError('bug')
     monkeypatch.setattr(twin, 'step', bug)
     _inflow(r, T0, -1.0, clock)
@@ -490,11 +525,11 @@ def test_supervised_runner_recovers_from_a_fault_then_stops_at_error_and_reset_c
     real_step = type(twin).step
     fail = {'n': 1}
 
-    def flaky(self=twin):
+    def flaky(self=twin, idle_until=None):
         if fail['n'] > 0:
             fail['n'] -= 1
             raise SimulationDiverged('non-finite velocity at particle 7', kind='nonfinite')
-        return real_step(self)
+        return real_step(self, idle_until=idle_until)
     monkeypatch.setattr(twin, 'step', flaky)
     r.iterate()                                      # the fault: rolled back
     assert r.sup.state == 'RECOVERING' and twin.t == t_good and r.sim_t == t_good

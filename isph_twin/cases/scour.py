@@ -145,13 +145,20 @@ class ScourCase:
             return False
         return sph.max_speed(self.state.vel, self.state.kind) < self.idle_speed
 
-    def step(self):
+    def step(self, idle_until=None):
+        """One ISPH step and the bed update, or, when nothing can change (:meth:`is_idle`),
+        one idle jump of ``idle_interval``; ``idle_until`` (a simulated time ahead of ``t``)
+        shortens that jump to end there, so a twin paced by a clock does not run ahead of it
+        by up to one interval and then trail it by as much."""
         self._apply_forcing()
         st = self.model.state
         if self.is_idle(self.demand()):
-            st.t += self.idle_interval
-            self.idle_time += self.idle_interval
-            return ScourStep(self.idle_interval, True, n_particles=st.n)
+            jump = self.idle_interval
+            if idle_until is not None and idle_until > st.t:
+                jump = min(jump, idle_until - st.t)
+            st.t += jump
+            self.idle_time += jump
+            return ScourStep(jump, True, n_particles=st.n)
         info = self.model.step()
         self._after_step(info.dt)
         counts = self.bed.update(info.dt)

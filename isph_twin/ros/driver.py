@@ -32,6 +32,10 @@ from isph_twin.twin.forcing import InputRejected
 READ_ONLY_NODE = frozenset({'node.input_queue', 'node.forcing_backlog'})
 INPUT_KINDS = ('inflow', 'water_level')
 DIAG_NAME = 'isph_twin: twin'
+# while nothing flows, a paced model waits until the input clock is this far ahead, then jumps
+# to it (an idle jump cut to the clock): at most 20 idle passes per wall-clock second, and a lag
+# under this while idle
+IDLE_PACE_S = 0.05
 
 
 def is_live(name):
@@ -179,6 +183,8 @@ class Runner:
         self.idle_steps = 0
         self.busy_s = 0.0
         self.last_dt = float('nan')
+        self._flow_dt = float('nan')     # the last step's dt that was not an idle jump
+        self._idle_last = False          # the last step was an idle jump
         self.ppe_iterations = 0
         self.ppe_residual = float('nan')
         self.n_particles = len(twin.particles()['kind'])
@@ -419,9 +425,13 @@ class Runner:
         t_in = self.stamp_ns()
         target = pacing_target_ns(s['node.pacing'], self.newest_ns, self.newest_recv_ns,
                                   self._clock_ns())
-        # a step may start only when it ends by the target (estimated by the previous dt): the
-        # model never runs ahead of the input time, it trails it by less than one step
-        est = seconds_to_ns(self.last_dt) if math.isfinite(self.last_dt) else 0
+        # a step may start only when it ends by the target (estimated by the previous dt of a
+        # flowing step; an idle jump is cut to end there): the model never runs ahead of the
+        # input time, it trails it by less than one step
+        if self._idle_last:
+            est = seconds_to_ns(IDLE_PACE_S)
+        else:
+            est = seconds_to_ns(self._flow_dt) if math.isfinite(self._flow_dt) else 0
         if target is not None and (t_in >= target or t_in + est > target):
             if s['node.pacing'] == 'realtime':
                 self._wait(min(0.05, max(0.001, (t_in + est - target) / NS_PER_S)))
@@ -432,15 +442,19 @@ class Runner:
         self._apply(forcing)
         self.forcing = forcing
         t_start = self._mono()
+        # an idle jump (nothing flows) ends at the target at the latest: a whole idle interval
+        # would put the model ahead of the input clock and, waiting for the next one to fit,
+        # up to an interval behind it (1 s in the seawall twin) when the flow starts
+        until = None if target is None else (target - self.t0_ns) / NS_PER_S
         if self.sup is not None:
-            res = self.sup.step()
+            res = self.sup.step(idle_until=until)
             if not res.ok:
                 self._on_fault(res, self._mono() - t_start)
                 return
             rep = res.step
         else:
             try:
-                rep = self.tw.step()
+                rep = self.tw.step(idle_until=until)
             except self._diverged_exc as e:
                 with self._lock:
                     self.state = 'diverged'
@@ -453,9 +467,11 @@ class Runner:
             self.busy_s += busy
             self.steps += 1
             self.last_dt = float(rep.dt)
+            self._idle_last = bool(rep.idle)
             if rep.idle:
                 self.idle_steps += 1
             else:
+                self._flow_dt = float(rep.dt)
                 self.ppe_iterations = int(rep.ppe_iterations)
                 self.ppe_residual = float(rep.ppe_residual)
             self.n_particles = int(rep.n_particles)

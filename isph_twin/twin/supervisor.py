@@ -235,14 +235,15 @@ class Supervisor:
         return None
 
     # ------------------------------------------------------------------ the step
-    def step(self):
-        """One attempt at a step (see the module docstring); a :class:`SupervisedStep`."""
+    def step(self, idle_until=None):
+        """One attempt at a step (see the module docstring); a :class:`SupervisedStep`.
+        ``idle_until`` is passed to :meth:`Twin.step`."""
         if self.state == ERROR:
             return SupervisedStep(False, None, None, ERROR)
         tw = self.twin
         t_start, n_start = tw.t, tw.steps
         try:
-            rep = tw.step()
+            rep = tw.step(idle_until=idle_until)
         except SimulationDiverged as e:
             return self._fault(e.kind, str(e), t_start, n_start)
         except Exception as e:          # never let a numerical failure take the caller down

@@ -127,12 +127,14 @@ class Twin:
         return float(self.case.drive_value())
 
     # ------------------------------------------------------------------ stepping
-    def step(self):
-        """Advance one step; raises SimulationDiverged when the model diverges."""
+    def step(self, idle_until=None):
+        """Advance one step; raises SimulationDiverged when the model diverges.
+        ``idle_until``: where an idle jump (nothing flows) may end at the latest, e.g. the
+        input clock of a paced node (:meth:`ScourCase.step`)."""
         t0 = time.perf_counter()
         if self.steps == 0:
             self.load_peaks.add(self.t, self.case.loads())
-        r = self.case.step()
+        r = self.case.step(idle_until=idle_until)
         self.load_peaks.add(self.t, self.case.loads())
         self.steps += 1
         self.idle_steps += bool(r.idle)
