@@ -90,11 +90,13 @@ def test_boiling_tank_is_degraded_not_ok():
 def test_dam_break_to_the_end_T40(tmp_path):
     """The Martin & Moyce column (a/dx = 30, the shipped configuration, eddy viscosity
     C_s = 0.15) to T = t sqrt(2g/a) = 40 (t = 2.2 s): the surge runs up the far wall, splashes,
-    sloshes and settles. Measured (2026-12-21): the run completes; the kinetic + potential
-    energy of the water never exceeds its initial value (max 0.999) and falls to 0.86 / 0.30 /
-    0.22 of it at T = 5.6 / 20 / 40; the level at T = 40 is within 0.1 % of the hydrostatic
-    level of the water left; 19 particles (1.1 %) splash over the side walls and are removed;
-    no wall crossing, 181 wall-guard corrections in 4,322 steps; status ok (laminar, C_s = 0,
+    sloshes and settles. Measured (2026-12-22, free-surface ramp 0.1): the run completes; the
+    kinetic + potential energy of the water never exceeds its initial value (max 0.999) and
+    falls to 0.87 / 0.30 / 0.22 of it at T = 5.6 / 20 / 40; the level at T = 40 is within
+    0.5 % of the hydrostatic level of the water left; 19 particles (1.1 %) splash over the side
+    walls and are removed; no wall crossing, 171 wall-guard corrections in 4,313 steps; status
+    ok (2026-12-21, hard surface switch: 0.86 / 0.30 / 0.22, level 0.1 %, 181 corrections in
+    4,322 steps; laminar, C_s = 0,
     docs/STABILITY.md, 2026-12-18: 0.92 / 0.35 / 0.23, level 0.5 %, 20 removed, 303 corrections
     in 5,021 steps). Checked: status not diverged or failed, the energy check
     (<= 1.01) held, E(T = 40) < E(T = 20) < E(T = 5.6) < 1, |level - level at rest| <= 5 %,

@@ -188,3 +188,63 @@ def test_state_dict_round_trip_and_refusal():
     with pytest.raises(ValueError, match='incomplete'):
         other.load_state_dict(broken, A.shape[0])
     assert other.needs_rebuild and other.setups == 0
+
+
+def test_soft_surface_rows_lie_between_the_hard_switch_and_a_solved_row(monkeypatch):
+    """solver.surface_ramp (default 0.1): a free-surface row whose number density lies within
+    the ramp below surface_beta is solved with a tie to its surface value instead of being fixed
+    to it. On the dam break's splashing surface at T = 4.3 (a/dx = 20): soft rows exist; the
+    matrix stays symmetric; rows that are neither soft nor next to a soft row are the hard
+    switch's (ramp 0) rows exactly; and with the tie made stiff (soft x 1e9) the solution is
+    the hard switch's within 1e-6 of the largest pressure."""
+    from isph_twin.core import sph
+    cfg = params.defaults()
+    cfg.update({'case': 'dam_break', 'solver.dx': 0.05715 / 20})
+    case = cases.build('dam_break', cfg)
+    model = case.model
+    while model.state.t < 0.2:
+        model.step()
+    kept = model.state_dict()
+    kept['state'] = {k: np.copy(v) for k, v in kept['state'].items()}
+    systems = {}
+    real = [(ns, ns.surface_ramp) for ns in (sph, sph.SERIAL)]
+
+    def capture(name, ramp, stiff=1.0):
+        for ns, f in real:
+            def ramp_fn(*a, f=f):
+                n = f(*a)
+                a[-1][:] *= stiff
+                return n
+            monkeypatch.setattr(ns, 'surface_ramp', ramp_fn)
+        model.load_state_dict(kept)
+        model.surface_ramp = ramp
+        orig = model.ppe.solve
+        got = {}
+
+        def spy(A, b, x0):
+            got['A'] = sp.csr_matrix(A if sp.issparse(A) else A.scipy(), copy=True)
+            got['b'] = b.copy()
+            return orig(A, b, x0)
+        monkeypatch.setattr(model.ppe, 'solve', spy)
+        model.step()
+        monkeypatch.undo()
+        got['soft'] = model.soft.copy() if ramp > 0 else np.zeros(model.state.n)
+        got['x'] = spla.spsolve(got['A'].tocsc(), got['b'])
+        systems[name] = got
+
+    capture('hard', 0.0)
+    capture('soft', 0.1)
+    capture('stiff', 0.1, stiff=1e9)
+    soft = systems['soft']['soft'] > 0
+    assert soft.sum() >= 5
+    A, A0 = systems['soft']['A'], systems['hard']['A']
+    assert abs(A - A.T).max() <= 1e-12 * abs(A).max()
+    near = soft | np.asarray((abs(A0) + abs(A))[:, soft].sum(axis=1)).ravel().astype(bool)
+    far = ~near
+    assert far.sum() > 0.5 * model.state.n
+    diff = (A - A0)[far]
+    assert abs(diff).max() == 0.0
+    assert np.array_equal(systems['soft']['b'][far], systems['hard']['b'][far])
+    x0, xs = systems['hard']['x'], systems['stiff']['x']
+    assert np.abs(xs - x0).max() <= 1e-6 * np.abs(x0).max()
+    assert np.abs(systems['soft']['x'] - x0)[soft].max() > 1e-3 * np.abs(x0).max()

@@ -176,6 +176,10 @@ class ISPH:
         self.gz = -float(cfg.solver.gravity)
         self.alpha = float(cfg.solver.alpha)
         self.beta = float(cfg.solver.surface_beta)
+        self.surface_ramp = float(cfg.solver.surface_ramp)
+        if self.surface_ramp >= self.beta:
+            raise ValueError('solver.surface_ramp must be below solver.surface_beta')
+        self.n_soft = 0
         self.eta2 = float(cfg.solver.eta2) * self.h ** 2
         self.noslip = cfg.solver.wall_bc == 'no_slip'
         self.clamp = bool(cfg.solver.clamp_negative_pressure)
@@ -251,6 +255,7 @@ class ISPH:
         self.shift = np.zeros((n, 2))
         self.gradc = np.zeros((n, 2))
         self.visc = np.ones(n)
+        self.soft = np.zeros(n)
         self._pdir_zero = np.zeros(n)
         self.pdir = np.zeros(n)
         self._missing_normals = None
@@ -426,6 +431,11 @@ class ISPH:
                 n_surf -= int(np.count_nonzero(inside))
         if self.reservoirs:
             n_surf += self._reservoir_rows()
+        soft = None
+        if self.surface_ramp > 0.0:
+            self.n_soft = k.surface_ramp(st.kind, self.numden, self.nfluid, self.status,
+                                         self.n0, self.beta, self.surface_ramp, self.soft)
+            soft = self.soft
         n = st.n
         indptr = start + np.arange(n + 1, dtype=np.int32)
         nnz = int(indptr[-1])
@@ -436,7 +446,7 @@ class ISPH:
         k.assemble_ppe(st.pos, st.kind, st.mass, start, nbr, self.status, vpred,
                        self.kcoef, self.numden, st.eps, self.nrm, self.h, self.px, self.rho0,
                        self.n0, self.eta2, self.alpha, dt, self.dref, indptr, indices, data,
-                       self.rhs, self.div, pbound, self.pz)
+                       self.rhs, self.div, pbound, self.pz, soft)
         b = self.rhs
         if n_surf == 0:
             # closed or periodic domain: pressure defined up to a constant; pin it weakly
@@ -450,7 +460,10 @@ class ISPH:
             A = CSRArrays.compact(indptr, indices, data)
         t2 = time.perf_counter()
         tm['assembly'] = t2 - t1
-        x0 = np.where(self.status == sph.ACTIVE, st.p - plin, 0.0)
+        solved = self.status == sph.ACTIVE
+        if soft is not None:
+            solved |= soft > 0.0
+        x0 = np.where(solved, st.p - plin, 0.0)
         p, iters, res, did_setup = self.ppe.solve(A, b, x0)
         t3 = time.perf_counter()
         tm['solve'] = t3 - t2

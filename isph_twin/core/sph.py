@@ -395,6 +395,27 @@ def classify(kind, numden, nfluid, n0, beta, status):
     return nd
 
 
+@nb.njit(cache=True, parallel=True)
+def surface_ramp(kind, numden, nfluid, status, n0, beta, width, soft):
+    """Soft free-surface rows (``solver.surface_ramp`` = ``width`` > 0): a Dirichlet water
+    row with (beta - width) n0 <= n < beta n0 and at least MIN_FLUID_NEIGHBOURS fluid
+    neighbours gets soft_i = (1 - theta)/theta, theta = (n/n0 - beta + width)/width in (0, 1];
+    every other row 0. :func:`assemble_ppe` solves a soft row with the interior equation plus
+    soft_i times its diagonal tying it to its surface value. Returns the number of soft rows."""
+    n = kind.shape[0]
+    ns = 0
+    lo = beta - width
+    for i in nb.prange(n):
+        soft[i] = 0.0
+        if (status[i] == DIRICHLET and _is_mobile(kind[i]) and width > 0.0
+                and nfluid[i] >= MIN_FLUID_NEIGHBOURS):
+            theta = (numden[i] / n0 - lo) / width
+            if theta > 0.0:
+                soft[i] = (1.0 - min(theta, 1.0)) / min(theta, 1.0)
+                ns += 1
+    return ns
+
+
 @nb.njit(cache=True, inline='always')
 def _wall_normal(i, pos, kind, start, nbr, h, periodic, px, pz, nrm):
     """nrm[i] of :func:`wall_normals`."""
@@ -472,7 +493,7 @@ def _neumann_jump(vhx, vhz, kci, rho0, dt, nx, nz, dx, dz):
 @nb.njit(cache=True, parallel=True)
 def assemble_ppe(pos, kind, mass, start, nbr, status, vhat, kcoef, numden, eps, nrm, h, px,
                  rho0, n0, eta2, alpha, dt, dref, indptr, indices, data, rhs, div, pdir,
-                 pz=0.0):
+                 pz=0.0, soft=None):
     """Pass B: divergence of vhat and the PPE as a symmetric positive-definite CSR system.
 
     Unknowns are the pressures of the fluid particles. Row i (ACTIVE) is the seed equation
@@ -496,6 +517,12 @@ def assemble_ppe(pos, kind, mass, start, nbr, status, vhat, kcoef, numden, eps, 
     the diagonal and w_ij pdir_j to the right-hand side. Dirichlet rows are dref P_i = dref pdir_i,
     inactive rows dref P_i = 0. The pattern is the neighbour list plus the diagonal (first in each
     row).
+
+    Soft rows (``soft`` given, soft_i > 0, :func:`surface_ramp`): Dirichlet rows near the
+    threshold solved as unknowns, with the interior equation less its density-relaxation term
+    plus c_i (P_i - pdir_i), c_i = soft_i sum_j w_ij: the diagonal grows by c_i and the
+    right-hand side by c_i pdir_i (symmetric positive definite still); to their neighbours they
+    are unknowns like ACTIVE rows.
     """
     n = pos.shape[0]
     periodic = px > 0.0 or pz > 0.0
@@ -505,6 +532,8 @@ def assemble_ppe(pos, kind, mass, start, nbr, status, vhat, kcoef, numden, eps, 
         xi = pos[i, 0]
         zi = pos[i, 1]
         si = status[i]
+        soft_i = soft is not None and soft[i] > 0.0
+        solved = si == ACTIVE or soft_i
         vi = mass[i] / rho0
         ki = kcoef[i]
         diag = 0.0
@@ -515,7 +544,7 @@ def assemble_ppe(pos, kind, mass, start, nbr, status, vhat, kcoef, numden, eps, 
             e = row + 1 + (s - start[i])
             indices[e] = j
             data[e] = 0.0
-            if si != ACTIVE:
+            if not solved:
                 continue
             dx, dz = _sep(xi, zi, pos, j, periodic, px, pz)
             r2 = dx * dx + dz * dz
@@ -526,7 +555,7 @@ def assemble_ppe(pos, kind, mass, start, nbr, status, vhat, kcoef, numden, eps, 
                 kj = kcoef[j]
                 w = -2.0 * vi * vj * (0.5 * (ki + kj)) * g * r2 / (r2 + eta2)
                 diag += w
-                if status[j] == ACTIVE:
+                if status[j] == ACTIVE or (soft is not None and soft[j] > 0.0):
                     data[e] = -w
                 elif status[j] == DIRICHLET:
                     wall_src += w * pdir[j]
@@ -543,6 +572,10 @@ def assemble_ppe(pos, kind, mass, start, nbr, status, vhat, kcoef, numden, eps, 
                 # fixed skeleton of bed sand and rock)
                 src += alpha * eps[i] * rho0 * (1.0 - numden[i] / n0) / (dt * dt)
             rhs[i] = -vi * src + wall_src
+        elif soft_i:
+            c = soft[i] * diag
+            data[row] = diag + c
+            rhs[i] = -vi * rho0 / dt * dv + wall_src + c * pdir[i]
         elif si == DIRICHLET:
             data[row] = dref
             rhs[i] = dref * pdir[i]
