@@ -124,6 +124,15 @@ class State:
         return keep
 
 
+def _work_buffer(work, name, size, dtype):
+    """The first ``size`` entries of a scratch array kept in ``work`` (grown with 25 % slack
+    when too small)."""
+    a = work.get(name)
+    if a is None or a.shape[0] < size:
+        a = work[name] = np.empty(int(size * 1.25) + 16, dtype)
+    return a[:size]
+
+
 @dataclass
 class StepInfo:
     dt: float
@@ -220,6 +229,7 @@ class ISPH:
                                   int(cfg.solver.amg_rebuild_every))
         self.n0 = lattice_number_density(self.dx, self.h)
         self._nl_work = {}
+        self._ppe_work = {}         # the PPE assembly's scratch arrays
         self.dref = self._lattice_diag()
         self._alloc()
 
@@ -439,8 +449,14 @@ class ISPH:
         n = st.n
         indptr = start + np.arange(n + 1, dtype=np.int32)
         nnz = int(indptr[-1])
-        indices = np.empty(nnz, np.int32)
-        data = np.empty(nnz)
+        if n_surf > 0:
+            # reused between steps (the compaction below copies them; fresh pages of this
+            # size cost a page fault each: 1.6 ms of a 30k-particle step)
+            indices = _work_buffer(self._ppe_work, 'indices', nnz, np.int32)
+            data = _work_buffer(self._ppe_work, 'data', nnz, np.float64)
+        else:
+            indices = np.empty(nnz, np.int32)
+            data = np.empty(nnz)
         pdir = self._surface_pressure()
         plin, vpred, pbound = self._split_gravity(dt, pdir)
         k.assemble_ppe(st.pos, st.kind, st.mass, start, nbr, self.status, vpred,
