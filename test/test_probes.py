@@ -116,6 +116,9 @@ def test_dam_break_first_impact_arrives_on_time(lobovsky, k, name):
 
 @pytest.mark.parametrize('k, name', [(0, 'lobovsky_p3'), (1, 'lobovsky_p4')])
 def test_dam_break_quasi_static_level(lobovsky, k, name):
+    """The quasi-static level within 15 % (+3 % and -15 % measured, 2026-12-22). It is in the
+    band through the eddy viscosity's no-slip wall stress, about 30 times the log law's (README,
+    "Wall loads"): with molecular or log-law wall stress the levels are 23-35 % off."""
     _, T, p = lobovsky
     Te, pe = validation_data.load(name)
     _, q_m, _ = _features(T, p[:, k])
