@@ -21,10 +21,10 @@ isph_twin:
       dt_max: 0.02
       cfl: 0.3              # (0.2 elsewhere; see README, "Twin configurations")
     sand:
-      # [m] of the maximum scour depth at dx = 0.3 m: 3.0 / 2.8 / 2.7 m at dx = 0.3 / 0.2 /
-      # 0.15 m on the Kamaishi window, first-order extrapolation 2.4 m (README, "Converged
-      # answers")
-      resolution_error: 0.6
+      # [m] of the maximum scour depth at dx = 0.3 m: 3.3 / 2.8 / 2.7 m at dx = 0.3 / 0.2 /
+      # 0.15 m on the Kamaishi window (2026-12-22, free-surface ramp), first-order
+      # extrapolation of the two finest 2.4 m (README, "Converged answers")
+      resolution_error: 0.9
     seawall:
       forcing: water_level
       crest_height: 6.0
