@@ -668,8 +668,10 @@ def build_parser():
                    help='timed blocks; the figures are medians over them (default 1)')
     p.add_argument('--warmup', type=int, default=10, metavar='N',
                    help='untimed warm-up steps per size (default 10)')
-    p.add_argument('--warmup-time', type=float, default=2.0, metavar='S',
-                   help='with --case: untimed simulated seconds before timing (default 2)')
+    p.add_argument('--warmup-time', type=float, default=10.0, metavar='S',
+                   help='with --case: untimed simulated seconds before timing (default 10: '
+                   'the overflow of the seawall twin is established by then; after 2 s its '
+                   'ground is still mostly dry)')
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser('params', help='list every parameter',

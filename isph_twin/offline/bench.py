@@ -196,7 +196,7 @@ def bench(particles=DEFAULT_PARTICLES, steps=20, warmup=10, cfg=None, log=None, 
 CASE_PHASES = ('neighbours', 'assembly', 'solve', 'rest', 'bed', 'twin')
 
 
-def bench_case(config, steps=50, repeats=5, warmup_s=2.0, log=None, max_warmup_steps=100000):
+def bench_case(config, steps=50, repeats=5, warmup_s=10.0, log=None, max_warmup_steps=100000):
     """Benchmark the twin's step on the configuration file ``config`` (see the module
     docstring); returns a JSON-ready dict like :func:`bench`'s with one result."""
     from isph_twin.twin.twin import Twin
