@@ -190,13 +190,15 @@ def test_state_dict_round_trip_and_refusal():
     assert other.needs_rebuild and other.setups == 0
 
 
-def test_soft_surface_rows_lie_between_the_hard_switch_and_a_solved_row(monkeypatch):
+def test_soft_surface_rows_keep_the_matrix_symmetric_and_stiffen_to_the_hard_switch(
+        monkeypatch):
     """solver.surface_ramp (default 0.1): a free-surface row whose number density lies within
     the ramp below surface_beta is solved with a tie to its surface value instead of being fixed
-    to it. On the dam break's splashing surface at T = 4.3 (a/dx = 20): soft rows exist; the
+    to it. On the dam break's surface at T = 3.7 (t = 0.2 s, a/dx = 20): soft rows exist; the
     matrix stays symmetric; rows that are neither soft nor next to a soft row are the hard
-    switch's (ramp 0) rows exactly; and with the tie made stiff (soft x 1e9) the solution is
-    the hard switch's within 1e-6 of the largest pressure."""
+    switch's (ramp 0) rows exactly; the soft rows' pressures differ from the hard switch's; and
+    with the tie made stiff (soft x 1e9, the Dirichlet limit theta -> 0) the solution is the
+    hard switch's within 1e-6 of the largest pressure."""
     from isph_twin.core import sph
     cfg = params.defaults()
     cfg.update({'case': 'dam_break', 'solver.dx': 0.05715 / 20})
