@@ -317,10 +317,12 @@ def _print_summary(s, out_dir):
 def cmd_bench(args):
     steps = args.steps if args.steps is not None else (100 if args.case else 20)
     if (any(n < 1 for n in args.particles) or steps < 1 or args.warmup < 0
-            or args.repeats < 1 or not args.warmup_time >= 0.0):
+            or args.repeats < 1
+            or (args.warmup_time is not None and not args.warmup_time >= 0.0)):
         raise UserError('--particles must be >= 1, --steps >= 1, --repeats >= 1, --warmup >= 0 '
                         'and --warmup-time >= 0')
     from isph_twin.offline import bench as bm
+    warmup_s = bm.CASE_WARMUP_S if args.warmup_time is None else args.warmup_time
 
     def log(msg):
         print(msg, file=sys.stderr, flush=True)
@@ -329,7 +331,7 @@ def cmd_bench(args):
         if not os.path.isfile(args.case):
             raise UserError(f'--case: no configuration file {args.case!r}')
         doc = bm.bench_case(args.case, steps=steps, repeats=args.repeats,
-                            warmup_s=args.warmup_time, log=log)
+                            warmup_s=warmup_s, log=log)
         table = bm.format_case_table
     else:
         doc = bm.bench(tuple(args.particles), steps=steps, warmup=args.warmup, log=log,
@@ -668,7 +670,7 @@ def build_parser():
                    help='timed blocks; the figures are medians over them (default 1)')
     p.add_argument('--warmup', type=int, default=10, metavar='N',
                    help='untimed warm-up steps per size (default 10)')
-    p.add_argument('--warmup-time', type=float, default=10.0, metavar='S',
+    p.add_argument('--warmup-time', type=float, default=None, metavar='S',
                    help='with --case: untimed simulated seconds before timing (default 10: '
                    'the overflow of the seawall twin is established by then; after 2 s its '
                    'ground is still mostly dry)')

@@ -171,15 +171,20 @@ class CellGrid:
         return origin, rc, int((hi - origin) / rc) + 1
 
 
-def _buffer(work, name, shape, dtype):
-    """A scratch array from ``work`` (reused between calls: fresh pages cost a page fault each,
-    which doubled the scan time), or a new one."""
+def scratch(work, name, shape, dtype):
+    """A scratch array of ``shape`` from ``work`` (a dict kept by the caller), reused between
+    calls: fresh pages cost a page fault each, which doubled the neighbour scan's time and
+    added 1.6 ms to a 30k-particle PPE assembly. The stored array has 25 % spare rows, so a
+    particle count that changes by a few from step to step (inlets, outlets) or a matrix whose
+    entries do (the PPE) does not re-allocate it; the result is its leading ``shape[0]`` rows
+    (C-contiguous). Without ``work``, a new array."""
+    shape = tuple(int(d) for d in shape)
     if work is None:
         return np.empty(shape, dtype)
     a = work.get(name)
-    if a is None or a.shape != shape or a.dtype != dtype:
-        a = work[name] = np.empty(shape, dtype)
-    return a
+    if a is None or a.dtype != dtype or a.shape[1:] != shape[1:] or a.shape[0] < shape[0]:
+        a = work[name] = np.empty((shape[0] + shape[0] // 4 + 16,) + shape[1:], dtype)
+    return a[:shape[0]]
 
 
 def neighbour_list(pos, rc, px=0.0, x0=0.0, width=48, extent=None, work=None, pz=0.0, z0=0.0,
@@ -197,13 +202,13 @@ def neighbour_list(pos, rc, px=0.0, x0=0.0, width=48, extent=None, work=None, pz
     g = CellGrid(pos, rc, px, x0, extent, pz, z0)
     cell_of, cell_start, order = _bin(pos, g.x0, g.z0, g.cell, g.cell_z, g.nx, g.nz,
                                       float(px), float(pz))
-    cnt = _buffer(work, 'cnt', (n,), np.int64)
-    spos = _buffer(work, 'spos', pos.shape, np.float64)
+    cnt = scratch(work, 'cnt', (n,), np.int64)
+    spos = scratch(work, 'spos', pos.shape, np.float64)
     k._gather(pos, order, spos)
     if work is not None:
         width = max(width, work.get('width', width))
     while True:
-        tmp = _buffer(work, 'tmp', (n, width), np.uint32)
+        tmp = scratch(work, 'tmp', (n, width), np.uint32)
         k._scan(pos, spos, cell_of, cell_start, order, g.nx, g.nz, float(px), float(pz), rc,
                 width, tmp, cnt)
         m = int(cnt.max()) if n else 0

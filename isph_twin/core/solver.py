@@ -124,15 +124,6 @@ class State:
         return keep
 
 
-def _work_buffer(work, name, size, dtype):
-    """The first ``size`` entries of a scratch array kept in ``work`` (grown with 25 % slack
-    when too small)."""
-    a = work.get(name)
-    if a is None or a.shape[0] < size:
-        a = work[name] = np.empty(int(size * 1.25) + 16, dtype)
-    return a[:size]
-
-
 @dataclass
 class StepInfo:
     dt: float
@@ -185,10 +176,8 @@ class ISPH:
         self.gz = -float(cfg.solver.gravity)
         self.alpha = float(cfg.solver.alpha)
         self.beta = float(cfg.solver.surface_beta)
+        # below beta by at most 0.4 (its declared range; beta is at least 0.5)
         self.surface_ramp = float(cfg.solver.surface_ramp)
-        if self.surface_ramp >= self.beta:
-            raise ValueError('solver.surface_ramp must be below solver.surface_beta')
-        self.n_soft = 0
         self.eta2 = float(cfg.solver.eta2) * self.h ** 2
         self.noslip = cfg.solver.wall_bc == 'no_slip'
         self.clamp = bool(cfg.solver.clamp_negative_pressure)
@@ -443,17 +432,16 @@ class ISPH:
             n_surf += self._reservoir_rows()
         soft = None
         if self.surface_ramp > 0.0:
-            self.n_soft = k.surface_ramp(st.kind, self.numden, self.nfluid, self.status,
-                                         self.n0, self.beta, self.surface_ramp, self.soft)
+            k.surface_ramp(st.kind, self.numden, self.nfluid, self.status, self.n0, self.beta,
+                           self.surface_ramp, self.soft)
             soft = self.soft
         n = st.n
         indptr = start + np.arange(n + 1, dtype=np.int32)
         nnz = int(indptr[-1])
         if n_surf > 0:
-            # reused between steps (the compaction below copies them; fresh pages of this
-            # size cost a page fault each: 1.6 ms of a 30k-particle step)
-            indices = _work_buffer(self._ppe_work, 'indices', nnz, np.int32)
-            data = _work_buffer(self._ppe_work, 'data', nnz, np.float64)
+            # reused between steps (the compaction below copies them)
+            indices = neighbours.scratch(self._ppe_work, 'indices', (nnz,), np.int32)
+            data = neighbours.scratch(self._ppe_work, 'data', (nnz,), np.float64)
         else:
             indices = np.empty(nnz, np.int32)
             data = np.empty(nnz)

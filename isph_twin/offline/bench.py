@@ -26,6 +26,9 @@ import numpy as np
 from isph_twin import params
 
 DEFAULT_PARTICLES = (10000, 30000, 114000)
+# simulated seconds a twin configuration runs untimed before :func:`bench_case` times it: the
+# seawall twin's overflow is established by then (after 2 s its ground is still mostly dry)
+CASE_WARMUP_S = 10.0
 
 
 def _cpu_model():
@@ -196,7 +199,8 @@ def bench(particles=DEFAULT_PARTICLES, steps=20, warmup=10, cfg=None, log=None, 
 CASE_PHASES = ('neighbours', 'assembly', 'solve', 'rest', 'bed', 'twin')
 
 
-def bench_case(config, steps=50, repeats=5, warmup_s=10.0, log=None, max_warmup_steps=100000):
+def bench_case(config, steps=50, repeats=5, warmup_s=CASE_WARMUP_S, log=None,
+               max_warmup_steps=100000):
     """Benchmark the twin's step on the configuration file ``config`` (see the module
     docstring); returns a JSON-ready dict like :func:`bench`'s with one result."""
     from isph_twin.twin.twin import Twin
