@@ -902,7 +902,11 @@ def wall_guard(pos, vel, kind, start, nbr, nrm, dx, gap, px, pz=0.0):
         bz = 0.0
         for s in range(start[i], start[i + 1]):
             j = nbr[s]
-            # only wall particles the particle actually faces (laterally within one spacing)
+            # only wall particles the particle actually faces (laterally within one spacing);
+            # the kind is tested here, before the call: with the test left to the inlined
+            # _face_gap the loop ran 6-7 times slower (jet twin, one thread: 318 -> 47 us)
+            if kind[j] != WALL:
+                continue
             d = _face_gap(pos, kind, nrm, i, j, dx, periodic, px, pz)
             if d < worst:
                 worst = d
@@ -961,6 +965,8 @@ def bed_guard(pos, vel, kind, start, nbr, gap, px, pz=0.0, nrm=None, dx=0.0, wal
         if walls and (sx != 0.0 or sz != 0.0):
             for s in range(start[i], start[i + 1]):
                 j = nbr[s]
+                if kind[j] != WALL:
+                    continue
                 d = _face_gap(pos, kind, nrm, i, j, dx, periodic, px, pz)
                 if d == math.inf:
                     continue
