@@ -66,6 +66,14 @@ GUARD_SLACK = 0.01
 # anti-pairing weight of the shifting gradient, 1 + R (W_ij / W(dx))^4 (Lind et al. 2012)
 APR = 0.2
 
+# LLVM flags of the two passes whose time is the kernel's arithmetic (a square root and
+# divisions per pair): fused multiply-adds ('contract') and x / y as x * (1 / y) where 1 / y is
+# loop-invariant ('arcp', e.g. q = r / h). Neither assumes away infinities or NaNs (the state
+# checks need them). They change results in the last bits only (relative 1e-12 in rho); one
+# thread, jet twin after 3 s: density_pass 758 -> 622 us, shift_particles 362 -> 269 us. The
+# other passes gained under 2 % and keep exact IEEE arithmetic.
+PAIR_FASTMATH = {'arcp', 'contract'}
+
 # PPE row status
 INACTIVE = 0    # no equation of its own (walls): identity row, no edges
 ACTIVE = 1      # unknown pressure
@@ -139,7 +147,7 @@ def _face_gap(pos, kind, nrm, i, j, dx, periodic, px, pz):
     return dn - 0.5 * dx
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, fastmath=PAIR_FASTMATH)
 def density_pass(pos, vel, kind, mass, nrm, start, nbr, h, dx0, px, rho0, eta2, noslip,
                  rho, numden, nfluid, lapv, linv, linva, pz=0.0, gradc=None, visc=None,
                  gpair=None):
@@ -806,7 +814,7 @@ def surface_values(status, gradc, rho0, grav, dx0, pdir):
         pdir[i] = _surface_value(status[i], gradc[i, 0], gradc[i, 1], rho0, grav, dx0)
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, fastmath=PAIR_FASTMATH)
 def shift_particles(pos, vel, kind, mass, start, nbr, status, h, px, x0, rho0, dt, coef, dx0,
                     shift, pz=0.0, z0=0.0):
     """Fickian particle shifting (Lind, Xu, Stansby & Rogers 2012, J. Comput. Phys. 231, 1499;
