@@ -420,6 +420,44 @@ def _compact_csr(indptr, indices, data):
     return ip, ix[:m], dv[:m], diag, finite
 
 
+@nb.njit(cache=True, parallel=True)
+def _compact_csr_p(indptr, indices, data):
+    """:func:`_compact_csr` on the threads: the rows' nonzeros counted, a prefix sum, then
+    each row copied into its place (the same arrays, entry by entry; at 30k rows 1.6 ms on one
+    thread)."""
+    n = indptr.shape[0] - 1
+    count = np.empty(n, np.int64)
+    for i in nb.prange(n):
+        c = 0
+        for e in range(indptr[i], indptr[i + 1]):
+            if data[e] != 0.0:
+                c += 1
+        count[i] = c
+    off = np.empty(n + 1, np.int64)
+    off[0] = 0
+    for i in range(n):
+        off[i + 1] = off[i] + count[i]
+    m = off[n]
+    ix = np.empty(m, np.uint32)
+    dv = np.empty(m)
+    diag = np.zeros(n)
+    bad = 0
+    for i in nb.prange(n):
+        o = off[i]
+        for e in range(indptr[i], indptr[i + 1]):
+            v = data[e]
+            if v != 0.0:
+                j = indices[e]
+                ix[o] = j
+                dv[o] = v
+                o += 1
+                if j == i:
+                    diag[i] += v
+                if not np.isfinite(v):
+                    bad += 1
+    return off.astype(np.uint64), ix, dv, diag, bad == 0
+
+
 # ---------------------------------------------------------------- Ruge-Stueben setup
 # pyamg's classical Ruge-Stueben setup as ruge_stuben_solver(A, max_coarse=...) does it with its
 # defaults (classical strength, theta 0.25, 'abs' norm; RS splitting without a second pass;
@@ -654,8 +692,11 @@ class CSRArrays:
 
     @classmethod
     def compact(cls, indptr, indices, data):
-        """From CSR arrays with explicit zeros (the assembly's pattern)."""
-        return cls(*_compact_csr(indptr, indices, data))
+        """From CSR arrays with explicit zeros (the assembly's pattern); on the threads from
+        SERIAL_BELOW rows."""
+        if indptr.shape[0] - 1 < SERIAL_BELOW:
+            return cls(*_compact_csr(indptr, indices, data))
+        return cls(*_compact_csr_p(indptr, indices, data))
 
     @property
     def nnz(self):

@@ -12,6 +12,12 @@ so the gradient is a scalar times the separation vector,
     grad_i W_ij = (dW/dr) r_ij / r = -(5 sigma / h^2) (1 - q/2)^3 r_ij,   r_ij = r_i - r_j,
 
 which is regular at r = 0 (no division by r). The support radius is 2h.
+
+q is evaluated as r * (1 / h): the reciprocal is loop-invariant in every pass over the pairs,
+so the compiler keeps one multiplication per pair instead of a division (shift_particles, one
+thread, jet twin: about 10 % of the pass), in exact IEEE arithmetic, so that the one-thread and
+the parallel copies of a pass still give the same bits (test_serial_passes.py). The support's
+end is tested on r itself (r >= 2h), so W is exactly 0 from there on.
 """
 
 import math
@@ -25,9 +31,9 @@ SUPPORT = 2.0  # support radius in units of h
 @nb.njit(cache=True, fastmath=False, inline='always')
 def w_c2(r, h):
     """Kernel value W(r, h)."""
-    q = r / h
-    if q >= 2.0:
+    if r >= 2.0 * h:
         return 0.0
+    q = r * (1.0 / h)
     t = 1.0 - 0.5 * q
     return 7.0 / (4.0 * math.pi * h * h) * t * t * t * t * (1.0 + 2.0 * q)
 
@@ -35,9 +41,9 @@ def w_c2(r, h):
 @nb.njit(cache=True, fastmath=False, inline='always')
 def gradw_factor(r, h):
     """Scalar g(r) with grad_i W_ij = g(r) * r_ij (see module docstring)."""
-    q = r / h
-    if q >= 2.0:
+    if r >= 2.0 * h:
         return 0.0
+    q = r * (1.0 / h)
     t = 1.0 - 0.5 * q
     return -5.0 * 7.0 / (4.0 * math.pi * h * h) / (h * h) * t * t * t
 
@@ -45,9 +51,9 @@ def gradw_factor(r, h):
 @nb.njit(cache=True, fastmath=False, inline='always')
 def w_and_gradw(r, h):
     """(W(r, h), g(r)) together, sharing the common factors."""
-    q = r / h
-    if q >= 2.0:
+    if r >= 2.0 * h:
         return 0.0, 0.0
+    q = r * (1.0 / h)
     t = 1.0 - 0.5 * q
     sig = 7.0 / (4.0 * math.pi * h * h)
     t3 = t * t * t
@@ -56,15 +62,17 @@ def w_and_gradw(r, h):
 
 def w_c2_np(r, h):
     """Numpy reference of :func:`w_c2` (array input)."""
-    q = np.asarray(r, dtype=float) / h
-    t = np.clip(1.0 - 0.5 * q, 0.0, None)
+    r = np.asarray(r, dtype=float)
+    q = r * (1.0 / h)
+    t = np.where(r >= 2.0 * h, 0.0, 1.0 - 0.5 * q)
     return 7.0 / (4.0 * np.pi * h * h) * t ** 4 * (1.0 + 2.0 * q)
 
 
 def gradw_factor_np(r, h):
     """Numpy reference of :func:`gradw_factor`."""
-    q = np.asarray(r, dtype=float) / h
-    t = np.clip(1.0 - 0.5 * q, 0.0, None)
+    r = np.asarray(r, dtype=float)
+    q = r * (1.0 / h)
+    t = np.where(r >= 2.0 * h, 0.0, 1.0 - 0.5 * q)
     return -35.0 / (4.0 * np.pi * h ** 4) * t ** 3
 
 

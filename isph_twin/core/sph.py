@@ -66,14 +66,6 @@ GUARD_SLACK = 0.01
 # anti-pairing weight of the shifting gradient, 1 + R (W_ij / W(dx))^4 (Lind et al. 2012)
 APR = 0.2
 
-# LLVM flags of the two passes whose time is the kernel's arithmetic (a square root and
-# divisions per pair): fused multiply-adds ('contract') and x / y as x * (1 / y) where 1 / y is
-# loop-invariant ('arcp', e.g. q = r / h). Neither assumes away infinities or NaNs (the state
-# checks need them). They change results in the last bits only (relative 1e-12 in rho); one
-# thread, jet twin after 3 s: density_pass 758 -> 622 us, shift_particles 362 -> 269 us. The
-# other passes gained under 2 % and keep exact IEEE arithmetic.
-PAIR_FASTMATH = {'arcp', 'contract'}
-
 # PPE row status
 INACTIVE = 0    # no equation of its own (walls): identity row, no edges
 ACTIVE = 1      # unknown pressure
@@ -147,7 +139,7 @@ def _face_gap(pos, kind, nrm, i, j, dx, periodic, px, pz):
     return dn - 0.5 * dx
 
 
-@nb.njit(cache=True, parallel=True, fastmath=PAIR_FASTMATH)
+@nb.njit(cache=True, parallel=True)
 def density_pass(pos, vel, kind, mass, nrm, start, nbr, h, dx0, px, rho0, eta2, noslip,
                  rho, numden, nfluid, lapv, linv, linva, pz=0.0, gradc=None, visc=None,
                  gpair=None):
@@ -221,15 +213,18 @@ def density_pass(pos, vel, kind, mass, nrm, start, nbr, h, dx0, px, rho0, eta2, 
                 has_wall = True
             if mob:
                 vj = mass[j] / rho0
-                # L = sum V grad W (x) (r_j - r_i) = -sum V g r_ij (x) r_ij
-                a00 -= vj * g * dx * dx
-                a01 -= vj * g * dx * dz
-                a11 -= vj * g * dz * dz
-                if mobj:
-                    m00 -= vj * g * dx * dx
-                    m01 -= vj * g * dx * dz
-                    m11 -= vj * g * dz * dz
-                    f = 2.0 * vj * g * r2 / (r2 + eta2)
+                # L = sum V grad W (x) (r_j - r_i) = -sum V g r_ij (x) r_ij: the fluid
+                # neighbours' part (m) and the walls' (a); linva takes both
+                vg = vj * g
+                if not mobj:
+                    a00 -= vg * dx * dx
+                    a01 -= vg * dx * dz
+                    a11 -= vg * dz * dz
+                else:
+                    m00 -= vg * dx * dx
+                    m01 -= vg * dx * dz
+                    m11 -= vg * dz * dz
+                    f = 2.0 * vg * r2 / (r2 + eta2)
                     if visc is not None:
                         f *= 0.5 * (visc[i] + visc[j])
                     lx += f * (vel[i, 0] - vel[j, 0])
@@ -269,7 +264,7 @@ def density_pass(pos, vel, kind, mass, nrm, start, nbr, h, dx0, px, rho0, eta2, 
         lapv[i, 0] = lx
         lapv[i, 1] = lz
         _inv2(mob, m00, m01, m11, linv, i)
-        _inv2(mob, a00, a01, a11, linva, i)
+        _inv2(mob, m00 + a00, m01 + a01, m11 + a11, linva, i)
 
 
 @nb.njit(cache=True, parallel=True)
@@ -814,7 +809,7 @@ def surface_values(status, gradc, rho0, grav, dx0, pdir):
         pdir[i] = _surface_value(status[i], gradc[i, 0], gradc[i, 1], rho0, grav, dx0)
 
 
-@nb.njit(cache=True, parallel=True, fastmath=PAIR_FASTMATH)
+@nb.njit(cache=True, parallel=True)
 def shift_particles(pos, vel, kind, mass, start, nbr, status, h, px, x0, rho0, dt, coef, dx0,
                     shift, pz=0.0, z0=0.0):
     """Fickian particle shifting (Lind, Xu, Stansby & Rogers 2012, J. Comput. Phys. 231, 1499;
@@ -835,7 +830,7 @@ def shift_particles(pos, vel, kind, mass, start, nbr, status, h, px, x0, rho0, d
     n = pos.shape[0]
     periodic = px > 0.0 or pz > 0.0
     cap = 0.2 * dx0
-    wdx = w_c2(dx0, h)
+    iwdx = 1.0 / w_c2(dx0, h)
     for i in nb.prange(n):
         shift[i, 0] = 0.0
         shift[i, 1] = 0.0
@@ -844,20 +839,27 @@ def shift_particles(pos, vel, kind, mass, start, nbr, status, h, px, x0, rho0, d
         gx = 0.0
         gz = 0.0
         # anti-pairing in the bulk only: next to a wall, whose particles stay on their lattice,
-        # it would weigh the crowded water above the wall and push particles onto the face
-        apr = APR
-        for s in range(start[i], start[i + 1]):
-            if not _in_ppe(kind[nbr[s]]):
-                apr = 0.0
-                break
+        # it would weigh the crowded water above the wall and push particles onto the face; its
+        # sum is kept apart and added where no neighbour is a wall (one pass over the pairs:
+        # a first pass looking for walls cost 10-12 % of this kernel)
+        wall = False
+        ax = 0.0
+        az = 0.0
         for s in range(start[i], start[i + 1]):
             j = nbr[s]
+            wall |= not _in_ppe(kind[j])
             dx, dz = _sep(pos[i, 0], pos[i, 1], pos, j, periodic, px, pz)
             w, g = w_and_gradw(math.sqrt(dx * dx + dz * dz), h)
-            q = w / wdx
-            f = mass[j] / rho0 * g * (1.0 + apr * q * q * q * q)
+            q = w * iwdx
+            f = mass[j] / rho0 * g
             gx += f * dx
             gz += f * dz
+            fa = f * (q * q * q * q)
+            ax += fa * dx
+            az += fa * dz
+        if not wall:
+            gx += APR * ax
+            gz += APR * az
         if status[i] == DIRICHLET:
             a = math.sqrt(gx * gx + gz * gz)
             if a > 0.0:
