@@ -9,10 +9,11 @@ the Krylov loop are ours: pyamg's own cycle pays Python overhead on every level 
 iteration (NOTES-performance: 12 ms per iteration at 114k inside a step loop), which here is
 gone.
 
-V-cycle (one, as the preconditioner z = M r): on each level nu damped-Jacobi sweeps from a zero
-guess, restriction of the residual, an exact solve on the coarsest level (dense inverse), then
-interpolation and nu damped-Jacobi sweeps again. Jacobi is symmetric and the pre- and
-post-smoothing are the same, and R = P^T, so M is symmetric positive definite and CG applies.
+V-cycle (one, as the preconditioner z = M r): on each level nu damped-Jacobi sweeps (weight
+OMEGA_FINE on the finest level, the hierarchy's omega below) from a zero guess, restriction of
+the residual, an exact solve on the coarsest level (dense inverse), then interpolation and nu
+damped-Jacobi sweeps again. Jacobi is symmetric and the pre- and post-smoothing are the same,
+and R = P^T, so M is symmetric positive definite and CG applies.
 Jacobi sweeps are parallel (the Gauss-Seidel of pyamg is sequential).
 
 The finest level always uses the current step's matrix; coarse levels may come from an older
@@ -31,6 +32,15 @@ import scipy.sparse as sp
 # Below this many rows a level runs serially: a parallel region costs more in thread start-up
 # and barriers than the work it would split.
 SERIAL_BELOW = 20000
+
+# Jacobi weight on the finest level (the coarse levels keep the hierarchy's omega, 2/3). The
+# PPE's rows are weakly diagonally dominant (each row's diagonal is the sum of its couplings
+# to unknowns, plus those to Dirichlet rows; sph.assemble_ppe), so the eigenvalues of D^-1 A
+# lie in [0, 2] and any weight below 1 keeps the V-cycle symmetric positive definite; 0.9 is
+# near the optimal smoothing weight of wide 2-D Laplacian stencils (8/9 for the 9-point one).
+# Measured on one thread, after 3 s: jet twin 9.3 -> 7.8 PPE iterations a step, seawall twin
+# 8.7 -> 6.8 (2/3 on every level before; 0.9 on the coarse levels too changed nothing more).
+OMEGA_FINE = 0.9
 
 
 @nb.njit(cache=True, parallel=True)
@@ -143,7 +153,8 @@ def _vcycle(nlev, nsz, noff, ip0, ix0, dv0, c_ip, c_ix, c_dv, c_po, c_eo,
         b = bs[o:o + n]
         x = xs[o:o + n]
         t = ts[o:o + n]
-        _smooth(ip, ix, dv, dinv[o:o + n], omega, nu, b, x, t, True)
+        _smooth(ip, ix, dv, dinv[o:o + n], omega if lv > 0 else OMEGA_FINE, nu, b, x, t,
+                True)
         _residual(ip, ix, dv, b, x, t)
         oc = noff[lv + 1]
         nc = nsz[lv + 1]
@@ -168,7 +179,8 @@ def _vcycle(nlev, nsz, noff, ip0, ix0, dv0, c_ip, c_ix, c_dv, c_po, c_eo,
               xs[oc:oc + nc], t)
         x += t
         ip, ix, dv = _level(lv, n, ip0, ix0, dv0, c_ip, c_ix, c_dv, c_po, c_eo)
-        _smooth(ip, ix, dv, dinv[o:o + n], omega, nu, bs[o:o + n], x, t, False)
+        _smooth(ip, ix, dv, dinv[o:o + n], omega if lv > 0 else OMEGA_FINE, nu, bs[o:o + n],
+                x, t, False)
     z[:] = xs[:n0]
 
 
