@@ -95,7 +95,8 @@ def test_periodic_x_with_coarse_cells():
 def test_doubly_periodic(z0):
     """Periodic in x and z (a Taylor-Green box, periods 0.5 and 0.4 with different cell
     heights), particles packed near every edge and corner: exact vs brute force with both
-    minimum images; pairs across the z seam and across the corner exist; cell_order sorts."""
+    minimum images, also with positions a period outside the box; pairs across the z seam and
+    across the corner exist; cell_order sorts."""
     rng = np.random.default_rng(21)
     px, pz, rc = 0.5, 0.4, 0.07
     pos = np.column_stack([rng.uniform(0.0, px, 500), z0 + rng.uniform(0.0, pz, 500)])
@@ -108,6 +109,16 @@ def test_doubly_periodic(z0):
     n = pos.shape[0]
     assert {(n - 4, n - 3), (n - 4, n - 2), (n - 4, n - 1)} <= ref
     assert len([1 for i, j in ref if abs(pos[i, 1] - pos[j, 1]) > pz / 2]) > 50
+    # positions a period outside the box (a guard's push across the seam is wrapped only by
+    # the next advection) give the same pairs
+    off = pos.copy()
+    off[::3, 0] += px
+    off[1::3, 0] -= px
+    off[::4, 1] -= pz
+    off[2::5, 1] += pz
+    assert _pairs(*neighbours.neighbour_list(off, rc, px=px, pz=pz, z0=z0)[:2]) == ref
+    assert _pairs(*neighbours.neighbour_list(off, rc, px=px, pz=pz, z0=z0,
+                                             serial=True)[:2]) == ref
     order = neighbours.cell_order(pos, rc, px=px, pz=pz, z0=z0)
     assert np.array_equal(np.sort(order), np.arange(n))
     inv = np.argsort(order)

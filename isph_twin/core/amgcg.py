@@ -404,6 +404,25 @@ def _spd_inverse(a):
     return scipy.linalg.cho_solve(c, np.eye(a.shape[0]), check_finite=False)
 
 
+@nb.njit(cache=True, inline='always')
+def _copy_nonzeros(indptr, indices, data, i, o, ix, dv, diag):
+    """Row i's nonzero entries into ix, dv from position o on, its diagonal into diag[i];
+    returns (the next position, the number of non-finite entries)."""
+    bad = 0
+    for e in range(indptr[i], indptr[i + 1]):
+        v = data[e]
+        if v != 0.0:
+            j = indices[e]
+            ix[o] = j
+            dv[o] = v
+            o += 1
+            if j == i:
+                diag[i] += v
+            if not np.isfinite(v):
+                bad += 1
+    return o, bad
+
+
 @nb.njit(cache=True)
 def _compact_csr(indptr, indices, data):
     """CSR without its explicit zeros (as scipy's eliminate_zeros), with uint64 row pointers
@@ -413,30 +432,22 @@ def _compact_csr(indptr, indices, data):
     ix = np.empty(indptr[n], np.uint32)
     dv = np.empty(indptr[n])
     diag = np.zeros(n)
-    finite = True
+    bad = 0
     m = 0
     ip[0] = 0
     for i in range(n):
-        for e in range(indptr[i], indptr[i + 1]):
-            v = data[e]
-            if v != 0.0:
-                j = indices[e]
-                ix[m] = j
-                dv[m] = v
-                m += 1
-                if j == i:
-                    diag[i] += v
-                if not np.isfinite(v):
-                    finite = False
+        m, b = _copy_nonzeros(indptr, indices, data, i, m, ix, dv, diag)
+        bad += b
         ip[i + 1] = m
-    return ip, ix[:m], dv[:m], diag, finite
+    return ip, ix[:m], dv[:m], diag, bad == 0
 
 
 @nb.njit(cache=True, parallel=True)
 def _compact_csr_p(indptr, indices, data):
     """:func:`_compact_csr` on the threads: the rows' nonzeros counted, a prefix sum, then
-    each row copied into its place (the same arrays, entry by entry; at 30k rows 1.6 ms on one
-    thread)."""
+    each row copied into its place (the same arrays, entry by entry; at 30k rows 1.26 -> 0.95
+    ms on two threads). The one-thread copy of this two-pass form is slower than the one pass
+    of :func:`_compact_csr` (jet twin 141 against 107 us), which small matrices keep."""
     n = indptr.shape[0] - 1
     count = np.empty(n, np.int64)
     for i in nb.prange(n):
@@ -453,21 +464,11 @@ def _compact_csr_p(indptr, indices, data):
     ix = np.empty(m, np.uint32)
     dv = np.empty(m)
     diag = np.zeros(n)
-    bad = 0
+    bad = np.zeros(n, np.int64)
     for i in nb.prange(n):
-        o = off[i]
-        for e in range(indptr[i], indptr[i + 1]):
-            v = data[e]
-            if v != 0.0:
-                j = indices[e]
-                ix[o] = j
-                dv[o] = v
-                o += 1
-                if j == i:
-                    diag[i] += v
-                if not np.isfinite(v):
-                    bad += 1
-    return off.astype(np.uint64), ix, dv, diag, bad == 0
+        o, b = _copy_nonzeros(indptr, indices, data, i, off[i], ix, dv, diag)
+        bad[i] = b
+    return off.astype(np.uint64), ix, dv, diag, not bad.any()
 
 
 # ---------------------------------------------------------------- Ruge-Stueben setup

@@ -59,131 +59,106 @@ def _bin(pos, x0, z0, cell, cell_z, nx, nz, px, pz):
     return cell_of, cell_start, order
 
 
+@nb.njit(cache=True, inline='always')
+def _wrapped(x, origin, period):
+    """x wrapped into [origin, origin + period) (period <= 0: x)."""
+    if period > 0.0:
+        return x - period * np.floor((x - origin) / period)
+    return x
+
+
+@nb.njit(cache=True, inline='always')
+def _across(c, nc, x, period):
+    """Cell c of a periodic axis of nc cells, and the particle's coordinate x as the cell's
+    particles see it: a cell past either end is the one a period away, seen with x shifted
+    by the period (the minimum image)."""
+    if c < 0:
+        return c + nc, x + period
+    if c >= nc:
+        return c - nc, x - period
+    return c, x
+
+
 @nb.njit(cache=True, parallel=True)
-def _gather(pos, order, spos):
-    """Positions in cell order, so the scan reads each cell's particles contiguously."""
+def _gather(pos, order, spos, x0, px, z0, pz):
+    """Positions in cell order, so the scan reads each cell's particles contiguously; along a
+    periodic axis wrapped into the period from the origin (as :func:`_bin` bins them)."""
     for s in nb.prange(order.shape[0]):
         j = order[s]
-        spos[s, 0] = pos[j, 0]
-        spos[s, 1] = pos[j, 1]
-
-
-@nb.njit(cache=True, inline='always')
-def _sep_sorted(xi, zi, spos, s, periodic, px, pz):
-    """Separation of (xi, zi) from the particle at sorted slot s (minimum image along a
-    periodic axis)."""
-    ddxij = xi - spos[s, 0]
-    ddzij = zi - spos[s, 1]
-    if periodic:
-        ddxij -= px * np.rint(ddxij / px) if px > 0.0 else 0.0
-        ddzij -= pz * np.rint(ddzij / pz) if pz > 0.0 else 0.0
-    return ddxij, ddzij
-
-
-@nb.njit(cache=True, inline='always')
-def _run_free(i, xi, zi, spos, order, lo, hi, periodic, px, pz, rc2, tmp, k, last):
-    """The candidates lo..hi (cell order) of particle i, branch-free: each is written at slot
-    k, which only a neighbour advances; returns the new k. Slot ``last`` is the spill column
-    past the capacity (it takes the writes once the capacity is full, so no neighbour already
-    stored is overwritten; a count beyond the capacity makes the caller scan again, wider)."""
-    for s in range(lo, hi):
-        ddxij, ddzij = _sep_sorted(xi, zi, spos, s, periodic, px, pz)
-        j = order[s]
-        near = (ddxij * ddxij + ddzij * ddzij < rc2) and j != i
-        tmp[i, min(k, last)] = j
-        k += near
-    return k
-
-
-@nb.njit(cache=True, inline='always')
-def _run_branch(i, xi, zi, spos, order, lo, hi, periodic, px, pz, rc2, tmp, k, last):
-    """As :func:`_run_free`, with a branch on the distance test (faster where the pattern of
-    neighbours repeats from one particle to the next, as on a lattice)."""
-    for s in range(lo, hi):
-        ddxij, ddzij = _sep_sorted(xi, zi, spos, s, periodic, px, pz)
-        if ddxij * ddxij + ddzij * ddzij < rc2:
-            j = order[s]
-            if j != i:
-                if k < last:
-                    tmp[i, k] = j
-                k += 1
-    return k
+        spos[s, 0] = _wrapped(pos[j, 0], x0, px)
+        spos[s, 1] = _wrapped(pos[j, 1], z0, pz)
 
 
 @nb.njit(cache=True, parallel=True)
-def _scan(pos, spos, cell_of, cell_start, order, nx, nz, px, pz, rc, width, tmp, cnt, regular):
+def _scan(pos, spos, cell_of, cell_start, order, nx, nz, x0, px, z0, pz, rc, width, tmp, cnt,
+          regular):
     """The neighbours of every particle into ``tmp`` (its first ``width`` columns; it has one
     more, a spill column; ``cnt`` counts all). For a particle that is not ``regular`` the
-    test is branch-free (the distance test is passed by about a third of the candidates, in
-    no pattern a branch predictor learns among moving particles, and a mispredicted branch
-    cost more than the test: jet twin, 2,500 particles, one thread, scan 700 -> 450 us); for a
-    ``regular`` one (on a fixed lattice, whose neighbourhoods repeat) the branch is the faster
-    (the seawall twin's dry ground: 250 against 340 us branch-free). Without periodicity along
-    x, the three cells of a row of the 3 x 3 block are contiguous in cell order, and every
-    particle reads them as one run, written out here: the same loops through the inlined
-    helpers (kept for the periodic boxes) took 20-25 % longer (one thread, jet twin 459 ->
-    396 us, seawall twin's dry ground 243 -> 196 us; the same list). ``regular``: empty, or one
-    flag per particle."""
+    test is branch-free: each candidate is written at slot k, which only a neighbour advances
+    (the distance test is passed by about a third of the candidates, in no pattern a branch
+    predictor learns among moving particles, and a mispredicted branch cost more than the
+    test: jet twin, 2,500 particles, one thread, scan 700 -> 450 us); the spill column takes
+    the writes once the capacity is full, so no neighbour already stored is overwritten, and a
+    count beyond the capacity makes the caller scan again, wider. For a ``regular`` particle
+    (on a fixed lattice, whose neighbourhoods repeat) the branch is the faster (the seawall
+    twin's dry ground: 250 against 340 us branch-free). Each row of the 3 x 3 block is read
+    as runs of cell order: one run of its three cells, which are contiguous in cell order,
+    or, along a periodic x, one run per cell; a cell across a period is read with the particle
+    shifted by the period (the minimum image: cells are at least rc wide, a period at least
+    three cells long, and the positions are taken wrapped into the period). The two loops are
+    written out here once (through inlined helpers, with the minimum image taken per
+    candidate, they took 20-25 % longer: one thread, jet twin 459 -> 396 us, seawall twin's
+    dry ground 243 -> 196 us). ``regular``: empty, or one flag per
+    particle."""
     n = pos.shape[0]
     rc2 = rc * rc
     periodic = px > 0.0
     periodic_z = pz > 0.0
-    wrap = periodic or periodic_z
     last = width        # tmp has width + 1 columns: the last one is the branch-free spill
     flags = regular.shape[0] == n
     for i in nb.prange(n):
         c = cell_of[i]
         cx = c % nx
         cz = c // nx
-        xi = pos[i, 0]
-        zi = pos[i, 1]
+        xi = _wrapped(pos[i, 0], x0, px)
+        zi = _wrapped(pos[i, 1], z0, pz)
         branch = flags and regular[i]
         k = 0
         for dz in range(-1, 2):
             jz = cz + dz
+            zo = zi
             if periodic_z:
-                jz = jz % nz
+                jz, zo = _across(jz, nz, zi, pz)
             elif jz < 0 or jz >= nz:
                 continue
             row = jz * nx
-            if periodic:
-                for ddx in range(-1, 2):
-                    jx = (cx + ddx) % nx
-                    cc = row + jx
-                    if branch:
-                        k = _run_branch(i, xi, zi, spos, order, cell_start[cc],
-                                        cell_start[cc + 1], wrap, px, pz, rc2, tmp, k, last)
-                    else:
-                        k = _run_free(i, xi, zi, spos, order, cell_start[cc],
-                                      cell_start[cc + 1], wrap, px, pz, rc2, tmp, k, last)
-                continue
-            lo = cell_start[row + max(cx - 1, 0)]
-            hi = cell_start[row + min(cx + 1, nx - 1) + 1]
-            if wrap:
-                if branch:
-                    k = _run_branch(i, xi, zi, spos, order, lo, hi, wrap, px, pz, rc2, tmp, k,
-                                    last)
+            for r in range(3 if periodic else 1):
+                xo = xi
+                if periodic:
+                    jx, xo = _across(cx + r - 1, nx, xi, px)
+                    lo = cell_start[row + jx]
+                    hi = cell_start[row + jx + 1]
                 else:
-                    k = _run_free(i, xi, zi, spos, order, lo, hi, wrap, px, pz, rc2, tmp, k,
-                                  last)
-            elif branch:
-                for s in range(lo, hi):
-                    ddx = xi - spos[s, 0]
-                    ddz = zi - spos[s, 1]
-                    if ddx * ddx + ddz * ddz < rc2:
+                    lo = cell_start[row + max(cx - 1, 0)]
+                    hi = cell_start[row + min(cx + 1, nx - 1) + 1]
+                if branch:
+                    for s in range(lo, hi):
+                        ddx = xo - spos[s, 0]
+                        ddz = zo - spos[s, 1]
+                        if ddx * ddx + ddz * ddz < rc2:
+                            j = order[s]
+                            if j != i:
+                                if k < last:
+                                    tmp[i, k] = j
+                                k += 1
+                else:
+                    for s in range(lo, hi):
+                        ddx = xo - spos[s, 0]
+                        ddz = zo - spos[s, 1]
                         j = order[s]
-                        if j != i:
-                            if k < last:
-                                tmp[i, k] = j
-                            k += 1
-            else:
-                for s in range(lo, hi):
-                    ddx = xi - spos[s, 0]
-                    ddz = zi - spos[s, 1]
-                    j = order[s]
-                    near = (ddx * ddx + ddz * ddz < rc2) and j != i
-                    tmp[i, min(k, last)] = j
-                    k += near
+                        near = (ddx * ddx + ddz * ddz < rc2) and j != i
+                        tmp[i, min(k, last)] = j
+                        k += near
         cnt[i] = k
 
 
@@ -282,13 +257,13 @@ def neighbour_list(pos, rc, px=0.0, x0=0.0, width=48, extent=None, work=None, pz
                                       float(px), float(pz))
     cnt = scratch(work, 'cnt', (n,), np.int64)
     spos = scratch(work, 'spos', pos.shape, np.float64)
-    k._gather(pos, order, spos)
+    k._gather(pos, order, spos, g.x0, float(px), g.z0, float(pz))
     if work is not None:
         width = max(width, work.get('width', width))
     while True:
         tmp = scratch(work, 'tmp', (n, width + 1), np.uint32)
-        k._scan(pos, spos, cell_of, cell_start, order, g.nx, g.nz, float(px), float(pz), rc,
-                width, tmp, cnt, _NO_FLAGS if regular is None else regular)
+        k._scan(pos, spos, cell_of, cell_start, order, g.nx, g.nz, g.x0, float(px), g.z0,
+                float(pz), rc, width, tmp, cnt, _NO_FLAGS if regular is None else regular)
         m = int(cnt.max()) if n else 0
         if m <= width:
             break
