@@ -605,12 +605,7 @@ def assemble_ppe(pos, kind, mass, start, nbr, status, vhat, kcoef, numden, eps, 
                     data[e] = -w
                 elif status[j] == DIRICHLET:
                     wall_src += w * pdir[j]
-            elif kind[i] != INLET:
-                # (an inlet's feed rows enter through the wall behind them: that wall is the
-                # inflow boundary, moving with them, and says nothing about their pressure;
-                # with the static wall's jump a row added under a nozzle's cap, moving away
-                # from it at the inflow speed, had P' of about -100 kPa, and the whole tank's
-                # pressure fell by a hydrostatic head for the next step)
+            else:
                 w = -2.0 * vi * vj * ki * g * r2 / (r2 + eta2)
                 wall_src += w * _neumann_jump(vhat[i, 0], vhat[i, 1], ki, rho0, dt,
                                               nrm[j, 0], nrm[j, 1], dx, dz)
