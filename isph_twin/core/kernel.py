@@ -31,7 +31,7 @@ SUPPORT = 2.0  # support radius in units of h
 @nb.njit(cache=True, fastmath=False, inline='always')
 def w_c2(r, h):
     """Kernel value W(r, h)."""
-    if r >= 2.0 * h:
+    if r >= SUPPORT * h:
         return 0.0
     q = r * (1.0 / h)
     t = 1.0 - 0.5 * q
@@ -41,7 +41,7 @@ def w_c2(r, h):
 @nb.njit(cache=True, fastmath=False, inline='always')
 def gradw_factor(r, h):
     """Scalar g(r) with grad_i W_ij = g(r) * r_ij (see module docstring)."""
-    if r >= 2.0 * h:
+    if r >= SUPPORT * h:
         return 0.0
     q = r * (1.0 / h)
     t = 1.0 - 0.5 * q
@@ -51,7 +51,7 @@ def gradw_factor(r, h):
 @nb.njit(cache=True, fastmath=False, inline='always')
 def w_and_gradw(r, h):
     """(W(r, h), g(r)) together, sharing the common factors."""
-    if r >= 2.0 * h:
+    if r >= SUPPORT * h:
         return 0.0, 0.0
     q = r * (1.0 / h)
     t = 1.0 - 0.5 * q
@@ -64,7 +64,7 @@ def w_c2_np(r, h):
     """Numpy reference of :func:`w_c2` (array input)."""
     r = np.asarray(r, dtype=float)
     q = r * (1.0 / h)
-    t = np.where(r >= 2.0 * h, 0.0, 1.0 - 0.5 * q)
+    t = np.where(r >= SUPPORT * h, 0.0, 1.0 - 0.5 * q)
     return 7.0 / (4.0 * np.pi * h * h) * t ** 4 * (1.0 + 2.0 * q)
 
 
@@ -72,7 +72,7 @@ def gradw_factor_np(r, h):
     """Numpy reference of :func:`gradw_factor`."""
     r = np.asarray(r, dtype=float)
     q = r * (1.0 / h)
-    t = np.where(r >= 2.0 * h, 0.0, 1.0 - 0.5 * q)
+    t = np.where(r >= SUPPORT * h, 0.0, 1.0 - 0.5 * q)
     return -35.0 / (4.0 * np.pi * h ** 4) * t ** 3
 
 
