@@ -124,10 +124,11 @@ PARAMS = {p.name: p for p in [
        'times the full-support value gets the Dirichlet condition P = 0.', 0.5, 0.999),
     _p('solver.surface_ramp', '-', 0.1,
        'Width w of a number-density ramp below surface_beta over which a free-surface row of '
-       'the PPE turns gradually into a solved row instead of switching at beta: a water '
-       'particle with (beta - w) n0 <= n < beta n0 keeps the surface condition everywhere '
-       'else, but in the PPE it gets the interior equation (without the density-relaxation '
-       'term, its deficit being the truncated kernel) plus a tie to its surface value of '
+       'the PPE turns gradually into a solved row instead of switching at beta: a row (water, '
+       'bed sand or rock) with (beta - w) n0 <= n < beta n0 keeps the surface condition '
+       'everywhere else, but in the PPE it gets the interior equation (without the '
+       'density-relaxation term, its deficit being the truncated kernel) plus a tie to its '
+       'surface value of '
        'weight (1 - theta)/theta times its diagonal, theta = (n/n0 - beta + w)/w (symmetric; '
        'a flag that flips in one step moved the pressure by about rho0 g dx there). 0: the '
        'hard switch.', 0.0, 0.4),

@@ -19,9 +19,16 @@ Vertical jet (Akashi & Saito 1980 set-up):
   hole is a few grains deep, so a point-by-point mirror comparison is all grain noise);
 - the maximum depth does not decrease in time by more than one grain (avalanching can refill
   a grain-sized notch).
-Below threshold: the 0.74 m/s jet over a bed of 2 cm gravel (u_bc = 1.2 m/s > u0): the
-velocity next to the bed exceeds the seed sand's u_bc (0.14 m/s: the jet does reach the bed
-and would move sand), never exceeds the gravel's, and not one grain moves.
+Below threshold: the 0.74 m/s jet over a bed of 2 cm gravel (u_bc = 1.2 m/s > u0), 3 s:
+the velocity next to the bed exceeds the seed sand's u_bc (0.14 m/s: the jet does reach the
+bed and would move sand; measured 0.32 m/s by 3 s, 0.09 m/s by 2.2 s: the starting jet's front
+takes about 2.4 s to reach the bed 5 B below the nozzle), never exceeds the gravel's, and not
+one grain moves. The pool's pressure 0.3 m either side of the axis, 0.1 m above the bed, stays
+within 0.15 rho g H of hydrostatic below the pool level on every step from 1 s (measured
+largest 0.60 kPa, 0.09 rho g H; before the inlet's feed rows lost the static cap's Neumann
+jump and the bed's top row got the surface ramp, the pool's pressure fell by 6.7 kPa every 13
+steps, with a nozzle row, and by 2-4.6 kPa whenever a bed corner's top row was flagged a
+free surface).
 Seawall: the lab-scale overflow (config/seawall_overflow.yaml) runs through the nappe's impact
 and scours the landward ground next to the wall, conserving sand; below the crest it idles
 (no compute, state unchanged).
@@ -34,6 +41,7 @@ import pytest
 
 from isph_twin import params
 from isph_twin.cases import build
+from isph_twin.core import sph
 from isph_twin.core.scour import critical_velocity
 
 B = 0.1
@@ -114,7 +122,21 @@ def test_jet_below_threshold_moves_nothing():
     u_bc = critical_velocity(0.0, d=0.02, rho_sp=2650.0)
     assert u_bc > 1.1 * cfg['vertical_jet.velocity']
     case = build('vertical_jet', cfg)
-    _run(case, 2.2)
+    rho_g = cfg['solver.rho0'] * 9.81
+    far = []
+    while case.t < 3.0:
+        case.step()
+        st = case.model.state
+        if case.t < 1.0:
+            continue
+        # the pool's pressure away from the jet, against hydrostatic below the pool level
+        level = case.pool_level()
+        for xc in (-0.3, 0.3):
+            box = ((st.kind == sph.FLUID) & (np.abs(st.pos[:, 0] - xc) < 0.03)
+                   & (np.abs(st.pos[:, 1] - 0.1) < 0.03))
+            far.append(np.mean(st.p[box] - rho_g * (level - st.pos[box, 1])))
+    far = np.abs(far)
+    assert far.max() <= 0.15 * rho_g * case.info['water_depth'], (far.max(), np.median(far))
     bed = case.bed
     # the jet did reach the bed: the velocity next to it exceeded what moves the seed's sand
     assert bed.max_ratio * u_bc > critical_velocity(0.0), bed.max_ratio

@@ -440,17 +440,25 @@ def classify(kind, numden, nfluid, n0, beta, status):
 
 @nb.njit(cache=True, parallel=True)
 def surface_ramp(kind, numden, nfluid, status, n0, beta, width, soft):
-    """Soft free-surface rows (``solver.surface_ramp`` = ``width`` > 0): a Dirichlet water
-    row with (beta - width) n0 <= n < beta n0 and at least MIN_FLUID_NEIGHBOURS fluid
-    neighbours gets soft_i = (1 - theta)/theta, theta = (n/n0 - beta + width)/width in (0, 1];
-    every other row 0. :func:`assemble_ppe` solves a soft row with the interior equation plus
-    soft_i times its diagonal tying it to its surface value. Returns the number of soft rows."""
+    """Soft free-surface rows (``solver.surface_ramp`` = ``width`` > 0): a Dirichlet row
+    (water, bed sand or rock) with (beta - width) n0 <= n < beta n0 and at least
+    MIN_FLUID_NEIGHBOURS neighbours with a pressure gets soft_i = (1 - theta)/theta,
+    theta = (n/n0 - beta + width)/width in (0, 1]; every other row 0. :func:`assemble_ppe`
+    solves a soft row with the interior equation plus soft_i times its diagonal tying it to its
+    surface value. Returns the number of soft rows.
+
+    The bed's rows take the ramp too: the top row of a submerged bed sits near the threshold
+    where the water above it is thinned (in the vertical jet's bottom corners, beside the
+    weirs, n/n0 = 0.950-0.957 after 2 s), and with the hard switch one such row made P = 0
+    at 0.7 m depth for a step: the whole pool's pressure fell by 2-4.6 kPa and rose again on
+    the next step, every 10-30 steps. A dry bed's top row (n/n0 about 0.6) is below the ramp
+    and keeps the plain surface condition."""
     n = kind.shape[0]
     ns = 0
     lo = beta - width
     for i in nb.prange(n):
         soft[i] = 0.0
-        if (status[i] == DIRICHLET and _is_mobile(kind[i]) and width > 0.0
+        if (status[i] == DIRICHLET and width > 0.0
                 and nfluid[i] >= MIN_FLUID_NEIGHBOURS):
             theta = (numden[i] / n0 - lo) / width
             if theta > 0.0:
@@ -605,7 +613,12 @@ def assemble_ppe(pos, kind, mass, start, nbr, status, vhat, kcoef, numden, eps, 
                     data[e] = -w
                 elif status[j] == DIRICHLET:
                     wall_src += w * pdir[j]
-            else:
+            elif kind[i] != INLET:
+                # (an inlet's feed rows enter through the wall behind them: that wall is the
+                # inflow boundary, moving with them, and says nothing about their pressure;
+                # with the static wall's jump a row added under a nozzle's cap, moving away
+                # from it at the inflow speed, had P' of about -100 kPa, and the whole tank's
+                # pressure fell by a hydrostatic head for the next step)
                 w = -2.0 * vi * vj * ki * g * r2 / (r2 + eta2)
                 wall_src += w * _neumann_jump(vhat[i, 0], vhat[i, 1], ki, rho0, dt,
                                               nrm[j, 0], nrm[j, 1], dx, dz)
