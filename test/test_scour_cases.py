@@ -25,7 +25,7 @@ bed and would move sand; measured 0.32 m/s by 3 s, 0.09 m/s by 2.2 s: the starti
 takes about 2.4 s to reach the bed 5 B below the nozzle), never exceeds the gravel's, and not
 one grain moves. The pool's pressure 0.3 m either side of the axis, 0.1 m above the bed, stays
 within 0.15 rho g H of hydrostatic below the pool level on every step from 1 s (measured
-largest 0.60 kPa, 0.09 rho g H; before the inlet's feed rows lost the static cap's Neumann
+largest 0.82 kPa, 0.12 rho g H; before the inlet's feed rows lost the static cap's Neumann
 jump and the bed's top row got the surface ramp, the pool's pressure fell by 6.7 kPa every 13
 steps, with a nozzle row, and by 2-4.6 kPa whenever a bed corner's top row was flagged a
 free surface).
