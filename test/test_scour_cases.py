@@ -19,16 +19,16 @@ Vertical jet (Akashi & Saito 1980 set-up):
   hole is a few grains deep, so a point-by-point mirror comparison is all grain noise);
 - the maximum depth does not decrease in time by more than one grain (avalanching can refill
   a grain-sized notch).
-Below threshold: the 0.74 m/s jet over a bed of 2 cm gravel (u_bc = 1.2 m/s > u0), 3 s:
-the velocity next to the bed exceeds the seed sand's u_bc (0.14 m/s: the jet does reach the
-bed and would move sand; measured 0.32 m/s by 3 s, 0.09 m/s by 2.2 s: the starting jet's front
-takes about 2.4 s to reach the bed 5 B below the nozzle), never exceeds the gravel's, and not
-one grain moves. The pool's pressure 0.3 m either side of the axis, 0.1 m above the bed, stays
-within 0.15 rho g H of hydrostatic below the pool level on every step from 1 s (measured
-largest 0.82 kPa, 0.12 rho g H; before the inlet's feed rows lost the static cap's Neumann
-jump and the bed's top row got the surface ramp, the pool's pressure fell by 6.7 kPa every 13
-steps, with a nozzle row, and by 2-4.6 kPa whenever a bed corner's top row was flagged a
-free surface).
+Below threshold: the 0.74 m/s jet over a bed of 2 cm gravel (u_bc = 1.2 m/s > u0), 3 s: the
+velocity next to the bed exceeds the seed sand's u_bc (0.14 m/s: the jet does reach the bed and
+would move sand; measured 0.32 m/s by 3 s, 0.09 m/s by 2.2 s: the starting jet's front, 5 B
+below the nozzle, passes 0.14 m/s next to the bed at 2.48 s), never exceeds the gravel's, and
+not one grain moves. The pool's pressure 0.3 m either side of the axis, 0.1 m above the bed,
+stays within 0.15 rho g H of hydrostatic below the pool level on every step from 1 s (measured
+largest 0.82 kPa, 0.12 rho g H; before the inlet's feed rows lost the static cap's Neumann jump
+and the bed's top row got the surface ramp, the pool's pressure fell by 6.7 kPa every 13 steps,
+with a nozzle row, and by 2-4.6 kPa whenever a bed corner's top row was flagged a free
+surface).
 Seawall: the lab-scale overflow (config/seawall_overflow.yaml) runs through the nappe's impact
 and scours the landward ground next to the wall, conserving sand; below the crest it idles
 (no compute, state unchanged).
