@@ -464,6 +464,8 @@ def _compact_csr_p(indptr, indices, data):
     ix = np.empty(m, np.uint32)
     dv = np.empty(m)
     diag = np.zeros(n)
+    # a count per row: a scalar reduction of the helper's returned count (bad += b) fails
+    # numba's parfor reduction analysis ('unexpected cycle in lookup()', numba 0.68)
     bad = np.zeros(n, np.int64)
     for i in nb.prange(n):
         o, b = _copy_nonzeros(indptr, indices, data, i, off[i], ix, dv, diag)
