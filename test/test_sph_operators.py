@@ -10,8 +10,8 @@ absolute floor of 1e-10 times the array's largest entry (sums are taken in a dif
 
 import numpy as np
 import pytest
-import scipy.sparse as sps
 
+from isph_twin.core import amgcg
 from isph_twin.core import geometry as geo
 from isph_twin.core import kernel
 from isph_twin.core import neighbours
@@ -300,17 +300,27 @@ def ref_wall_pressure(c, p):
     return np.where(mob, p, pw), den > 0
 
 
-def _run_ppe(c, alpha=ALPHA):
-    n = c['n']
-    indptr = c['start'] + np.arange(n + 1, dtype=np.int64)
-    indices = np.empty(indptr[-1], np.int64)
-    data = np.empty(indptr[-1])
+def _assemble(args, start, n):
+    """sph.assemble_ppe with the slot arrays it writes into (garbage-filled, so that a slot it
+    did not write shows) and the rows packed by amgcg.CSRArrays.from_rows: (CSRArrays, rhs,
+    div, slots (indptr, rowlen, indices, data))."""
+    indptr = start + np.arange(n + 1, dtype=np.int64)
+    indices = np.full(indptr[-1], -7, np.int64)
+    data = np.full(indptr[-1], np.nan)
+    rowlen, nonfinite = np.full(n, -1, np.int64), np.full(n, -1, np.int64)
     rhs, div = np.zeros(n), np.zeros(n)
-    sph.assemble_ppe(c['pos'], c['kind'], c['mass'], c['start'], c['nbr'], c['status'],
-                     c['vhat'], c['kcoef'], c['numden'], c['eps'], c['nrm'], H, c['px'], RHO0,
-                     c['n0'], ETA2, alpha, DT, DREF, indptr, indices, data, rhs, div,
-                     np.zeros(c['n']))
-    return indptr, indices, data, rhs, div
+    a, b = args
+    sph.assemble_ppe(*a, indptr, indices, data, rowlen, nonfinite, rhs, div, *b)
+    assert np.all(nonfinite == 0)
+    A = amgcg.CSRArrays.from_rows(indptr, rowlen, indices, data, nonfinite)
+    return A, rhs, div, (indptr, rowlen, indices, data)
+
+
+def _run_ppe(c, alpha=ALPHA):
+    args = ((c['pos'], c['kind'], c['mass'], c['start'], c['nbr'], c['status'], c['vhat'],
+             c['kcoef'], c['numden'], c['eps'], c['nrm'], H, c['px'], RHO0, c['n0'], ETA2,
+             alpha, DT, DREF), (np.zeros(c['n']),))
+    return _assemble(args, c['start'], c['n'])
 
 
 # --------------------------------------------------------------------------- pass tests
@@ -414,19 +424,26 @@ def test_wall_normals(case):
 
 
 def test_assemble_ppe(case):
-    """assemble_ppe: CSR pattern (diagonal first, then the neighbour row), matrix entries, rhs
-    and div equal ref_ppe (rtol 1e-10); symmetric to 1e-12 relative; positive definite (tank:
-    free surface) or positive semi-definite with the constants as null space (closed channel,
-    no Dirichlet row; tol 1e-10 relative)."""
+    """assemble_ppe: each row's entries the diagonal first, then its nonzero couplings in
+    neighbour-list order, packed by CSRArrays.from_rows with no entry lost or left over (the
+    nonzero pattern is ref_ppe's, and the diagonal and finiteness are the packed matrix's);
+    matrix entries, rhs and div equal ref_ppe (rtol 1e-10); symmetric to 1e-12 relative;
+    positive definite (tank: free surface) or positive semi-definite with the constants as
+    null space (closed channel, no Dirichlet row; tol 1e-10 relative)."""
     c = case
-    indptr, indices, data, rhs, div = _run_ppe(c)
+    A, rhs, div, _ = _run_ppe(c)
     n = c['n']
-    for i in range(n):
-        row = indices[indptr[i]:indptr[i + 1]]
-        assert row[0] == i
-        assert np.array_equal(row[1:], c['nbr'][c['start'][i]:c['start'][i + 1]])
-    a = sps.csr_matrix((data, indices, indptr), shape=(n, n)).toarray()
     ra, rrhs, rdiv = ref_ppe(c)
+    ip, ix = A.indptr.astype(np.int64), A.indices.astype(np.int64)
+    for i in range(n):
+        row = ix[ip[i]:ip[i + 1]]
+        assert row[0] == i
+        nb_row = c['nbr'][c['start'][i]:c['start'][i + 1]]
+        want = nb_row[ra[i, nb_row] != 0.0]
+        assert np.array_equal(row[1:], want)
+    assert A.finite and np.all(A.data != 0.0)
+    a = A.scipy().toarray()
+    assert np.array_equal(A.diag, np.diag(a))
     _close(a, ra)
     _close(rhs, rrhs)
     act = c['status'] == sph.ACTIVE
@@ -606,15 +623,12 @@ def test_ppe_laplacian_of_quadratic():
     status = np.zeros(n, np.int8)
     n0 = kernel.lattice_number_density(DX, H)
     sph.classify(st.kind, nd, nf, n0, BETA, status)
-    indptr = start + np.arange(n + 1, dtype=np.int64)
-    indices = np.empty(indptr[-1], np.int64)
-    data = np.empty(indptr[-1])
-    sph.assemble_ppe(st.pos, st.kind, st.mass, start, nbr, status, np.zeros((n, 2)),
-                     np.ones(n), nd, np.ones(n), np.zeros((n, 2)), H, 0.0, RHO0, n0, ETA2, 0.0,
-                     DT, DREF, indptr, indices, data, np.zeros(n), np.zeros(n), np.zeros(n))
-    a = sps.csr_matrix((data, indices, indptr), shape=(n, n))
+    A, _, _, _ = _assemble(((st.pos, st.kind, st.mass, start, nbr, status, np.zeros((n, 2)),
+                             np.ones(n), nd, np.ones(n), np.zeros((n, 2)), H, 0.0, RHO0, n0,
+                             ETA2, 0.0, DT, DREF), (np.zeros(n),)), start, n)
+    a = A.scipy()
     i = int(np.argmin(np.hypot(st.pos[:, 0] - 0.075, st.pos[:, 1] - 0.075)))
-    row = indices[indptr[i] + 1:indptr[i + 1]]
+    row = a.indices[a.indptr[i] + 1:a.indptr[i + 1]]
     assert np.all(status[row] == sph.ACTIVE) and status[i] == sph.ACTIVE
     f = np.sum((st.pos - st.pos[i] + [0.3, -0.2]) ** 2, axis=1)
     lap = -(a @ f)[i] / (st.mass[i] / RHO0)

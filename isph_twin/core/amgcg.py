@@ -29,6 +29,8 @@ from pyamg import amg_core
 import scipy.linalg
 import scipy.sparse as sp
 
+from .serial import serial_variant
+
 # Below this many rows a level runs serially: a parallel region costs more in thread start-up
 # and barriers than the work it would split.
 SERIAL_BELOW = 20000
@@ -404,73 +406,37 @@ def _spd_inverse(a):
     return scipy.linalg.cho_solve(c, np.eye(a.shape[0]), check_finite=False)
 
 
-@nb.njit(cache=True, inline='always')
-def _copy_nonzeros(indptr, indices, data, i, o, ix, dv, diag):
-    """Row i's nonzero entries into ix, dv from position o on, its diagonal into diag[i];
-    returns (the next position, the number of non-finite entries)."""
-    bad = 0
-    for e in range(indptr[i], indptr[i + 1]):
-        v = data[e]
-        if v != 0.0:
-            j = indices[e]
-            ix[o] = j
-            dv[o] = v
-            o += 1
-            if j == i:
-                diag[i] += v
-            if not np.isfinite(v):
-                bad += 1
-    return o, bad
-
-
-@nb.njit(cache=True)
-def _compact_csr(indptr, indices, data):
-    """CSR without its explicit zeros (as scipy's eliminate_zeros), with uint64 row pointers
-    and uint32 column indices, the diagonal, and whether every entry is finite."""
-    n = indptr.shape[0] - 1
-    ip = np.empty(n + 1, np.uint64)
-    ix = np.empty(indptr[n], np.uint32)
-    dv = np.empty(indptr[n])
-    diag = np.zeros(n)
-    bad = 0
-    m = 0
-    ip[0] = 0
-    for i in range(n):
-        m, b = _copy_nonzeros(indptr, indices, data, i, m, ix, dv, diag)
-        bad += b
-        ip[i + 1] = m
-    return ip, ix[:m], dv[:m], diag, bad == 0
-
-
 @nb.njit(cache=True, parallel=True)
-def _compact_csr_p(indptr, indices, data):
-    """:func:`_compact_csr` on the threads: the rows' nonzeros counted, a prefix sum, then
-    each row copied into its place (the same arrays, entry by entry; at 30k rows 1.26 -> 0.95
-    ms on two threads). The one-thread copy of this two-pass form is slower than the one pass
-    of :func:`_compact_csr` (jet twin 141 against 107 us), which small matrices keep."""
-    n = indptr.shape[0] - 1
-    count = np.empty(n, np.int64)
-    for i in nb.prange(n):
-        c = 0
-        for e in range(indptr[i], indptr[i + 1]):
-            if data[e] != 0.0:
-                c += 1
-        count[i] = c
-    off = np.empty(n + 1, np.int64)
+def _pack_rows_p(indptr, rowlen, indices, data, nonfinite, off, ix, dv, diag):
+    """CSR (uint64 row pointers ``off``, uint32 column indices ``ix``, values ``dv``, the
+    first ``off[n]`` entries) and the diagonal ``diag`` (a row's first entry where it is the
+    row's own column, else 0) from rows written at the start of their slots
+    (:func:`sph.assemble_ppe`): the offsets, then a block copy per row on the threads; returns
+    whether every entry is finite. The copy is written out here: through a helper taking
+    the offset as an argument (inlined by numba or by LLVM) it took twice as long (jet twin,
+    one thread: 225 against 115 us), and so did offsets read from the uint64 row pointers."""
+    n = rowlen.shape[0]
+    o = np.empty(n + 1, np.int64)
+    o[0] = 0
     off[0] = 0
+    bad = 0
     for i in range(n):
-        off[i + 1] = off[i] + count[i]
-    m = off[n]
-    ix = np.empty(m, np.uint32)
-    dv = np.empty(m)
-    diag = np.zeros(n)
-    # a count per row: a scalar reduction of the helper's returned count (bad += b) fails
-    # numba's parfor reduction analysis ('unexpected cycle in lookup()', numba 0.68)
-    bad = np.zeros(n, np.int64)
+        o[i + 1] = o[i] + rowlen[i]
+        off[i + 1] = o[i + 1]
+        bad += nonfinite[i]
     for i in nb.prange(n):
-        o, b = _copy_nonzeros(indptr, indices, data, i, off[i], ix, dv, diag)
-        bad[i] = b
-    return off.astype(np.uint64), ix, dv, diag, not bad.any()
+        a = np.int64(indptr[i])
+        b = o[i]
+        m = rowlen[i]
+        for k in range(m):
+            ix[b + k] = indices[a + k]
+            dv[b + k] = data[a + k]
+        diag[i] = data[a] if m > 0 and indices[a] == i else 0.0
+    return bad == 0
+
+
+# the one-thread copy, for matrices below SERIAL_BELOW rows (the same arrays)
+_pack_rows = serial_variant(_pack_rows_p)
 
 
 # ---------------------------------------------------------------- Ruge-Stueben setup
@@ -695,8 +661,9 @@ class CSRArrays:
     """A square sparse matrix in the arrays the numba CG reads: CSR with uint64 row pointers
     ``indptr``, uint32 column indices ``indices``, values ``data`` (no explicit zeros), its
     ``diag``onal and ``finite`` (all entries finite). Built from the PPE assembly by
-    :meth:`compact`, one pass and no scipy overhead per step; :meth:`scipy` is the same matrix
-    as scipy CSR (int32 indices), for the multigrid setup and the other methods."""
+    :meth:`from_rows`, a block copy per row and no scipy overhead per step; :meth:`scipy` is
+    the same matrix as scipy CSR (int32 indices), for the multigrid setup and the other
+    methods."""
 
     def __init__(self, indptr, indices, data, diag, finite):
         self.indptr, self.indices, self.data = indptr, indices, data
@@ -706,12 +673,18 @@ class CSRArrays:
         self._csr = None
 
     @classmethod
-    def compact(cls, indptr, indices, data):
-        """From CSR arrays with explicit zeros (the assembly's pattern); on the threads from
-        SERIAL_BELOW rows."""
-        if indptr.shape[0] - 1 < SERIAL_BELOW:
-            return cls(*_compact_csr(indptr, indices, data))
-        return cls(*_compact_csr_p(indptr, indices, data))
+    def from_rows(cls, indptr, rowlen, indices, data, nonfinite):
+        """From rows written at the start of their slots, as :func:`sph.assemble_ppe` writes
+        them (row i: ``rowlen[i]`` entries from ``indptr[i]``; ``nonfinite[i]`` of them not
+        finite); on the threads from SERIAL_BELOW rows."""
+        n = rowlen.shape[0]
+        slots = indices.shape[0]
+        off, ix, dv = np.empty(n + 1, np.uint64), np.empty(slots, np.uint32), np.empty(slots)
+        diag = np.empty(n)
+        pack = _pack_rows if n < SERIAL_BELOW else _pack_rows_p
+        finite = pack(indptr, rowlen, indices, data, nonfinite, off, ix, dv, diag)
+        m = int(off[n])
+        return cls(off, ix[:m], dv[:m], diag, finite)
 
     @property
     def nnz(self):

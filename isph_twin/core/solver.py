@@ -456,30 +456,25 @@ class ISPH:
         n = st.n
         indptr = start + np.arange(n + 1, dtype=np.int32)
         nnz = int(indptr[-1])
-        if n_surf > 0:
-            # reused between steps (the compaction below copies them)
-            indices = neighbours.scratch(self._ppe_work, 'indices', (nnz,), np.int32)
-            data = neighbours.scratch(self._ppe_work, 'data', (nnz,), np.float64)
-        else:
-            indices = np.empty(nnz, np.int32)
-            data = np.empty(nnz)
+        # the rows' slots, reused between steps (packed into the matrix below)
+        indices = neighbours.scratch(self._ppe_work, 'indices', (nnz,), np.int32)
+        data = neighbours.scratch(self._ppe_work, 'data', (nnz,), np.float64)
+        rowlen = neighbours.scratch(self._ppe_work, 'rowlen', (n,), np.int64)
+        nonfinite = neighbours.scratch(self._ppe_work, 'nonfinite', (n,), np.int64)
         pdir = self._surface_pressure()
         plin, vpred, pbound = self._split_gravity(dt, pdir)
         k.assemble_ppe(st.pos, st.kind, st.mass, start, nbr, self.status, vpred,
                        self.kcoef, self.numden, st.eps, self.nrm, self.h, self.px, self.rho0,
                        self.n0, self.eta2, self.alpha, dt, self.dref, indptr, indices, data,
-                       self.rhs, self.div, pbound, self.pz, soft, gpair)
+                       rowlen, nonfinite, self.rhs, self.div, pbound, self.pz, soft, gpair)
         b = self.rhs
+        # the rows' nonzeros packed into the arrays the numba CG reads
+        A = CSRArrays.from_rows(indptr, rowlen, indices, data, nonfinite)
         if n_surf == 0:
             # closed or periodic domain: pressure defined up to a constant; pin it weakly
-            A = sp.csr_matrix((data, indices, indptr), shape=(n, n))
-            A.eliminate_zeros()
             active = self.status == sph.ACTIVE
             b = self._compatible_rhs(b, active)
-            A = A + sp.diags(np.where(active, 1e-8 * self.dref, 0.0), format='csr')
-        else:
-            # explicit zeros dropped in one pass, in the arrays the numba CG reads
-            A = CSRArrays.compact(indptr, indices, data)
+            A = A.scipy() + sp.diags(np.where(active, 1e-8 * self.dref, 0.0), format='csr')
         t2 = time.perf_counter()
         tm['assembly'] = t2 - t1
         solved = self.status == sph.ACTIVE

@@ -541,8 +541,8 @@ def _neumann_jump(vhx, vhz, kci, rho0, dt, nx, nz, dx, dz):
 
 @nb.njit(cache=True, parallel=True)
 def assemble_ppe(pos, kind, mass, start, nbr, status, vhat, kcoef, numden, eps, nrm, h, px,
-                 rho0, n0, eta2, alpha, dt, dref, indptr, indices, data, rhs, div, pdir,
-                 pz=0.0, soft=None, gpair=None):
+                 rho0, n0, eta2, alpha, dt, dref, indptr, indices, data, rowlen, nonfinite,
+                 rhs, div, pdir, pz=0.0, soft=None, gpair=None):
     """Pass B: divergence of vhat and the PPE as a symmetric positive-definite CSR system.
 
     Unknowns are the pressures of the fluid particles. Row i (ACTIVE) is the seed equation
@@ -564,8 +564,15 @@ def assemble_ppe(pos, kind, mass, start, nbr, status, vhat, kcoef, numden, eps, 
     in the divergence (the condition replaces them). Dirichlet neighbours (free surface) have the
     prescribed pressure ``pdir`` (0, or the surface-offset value, see solver.py): they add w_ij to
     the diagonal and w_ij pdir_j to the right-hand side. Dirichlet rows are dref P_i = dref pdir_i,
-    inactive rows dref P_i = 0. The pattern is the neighbour list plus the diagonal (first in each
-    row).
+    inactive rows dref P_i = 0.
+
+    Output layout: row i owns the slots ``indptr[i]`` to ``indptr[i + 1]`` (its neighbour count
+    plus one) and writes its nonzero entries at their start, the diagonal first, then its
+    couplings in neighbour-list order; ``rowlen[i]`` is how many it wrote and ``nonfinite[i]``
+    how many of them are not finite. :meth:`amgcg.CSRArrays.from_rows` packs the rows into
+    CSR (an entry that comes out exactly zero is left out, as scipy's ``eliminate_zeros``
+    would: the couplings to walls and to Dirichlet rows, and every coupling of a row without an
+    unknown).
 
     Soft rows (``soft`` given, soft_i > 0, :func:`surface_ramp`): Dirichlet rows near the
     threshold solved as unknowns, with the interior equation less its density-relaxation term
@@ -580,7 +587,6 @@ def assemble_ppe(pos, kind, mass, start, nbr, status, vhat, kcoef, numden, eps, 
     periodic = px > 0.0 or pz > 0.0
     for i in nb.prange(n):
         row = indptr[i]
-        indices[row] = i
         xi = pos[i, 0]
         zi = pos[i, 1]
         si = status[i]
@@ -591,13 +597,12 @@ def assemble_ppe(pos, kind, mass, start, nbr, status, vhat, kcoef, numden, eps, 
         diag = 0.0
         dv = 0.0
         wall_src = 0.0
+        e = row + 1         # the next off-diagonal entry's slot
+        bad = 0
         for s in range(start[i], start[i + 1]):
-            j = nbr[s]
-            e = row + 1 + (s - start[i])
-            indices[e] = j
-            data[e] = 0.0
             if not solved:
-                continue
+                break
+            j = nbr[s]
             dx, dz = _sep(xi, zi, pos, j, periodic, px, pz)
             r2 = dx * dx + dz * dz
             g = _stored_gradw(gpair, s, r2, h)
@@ -608,7 +613,12 @@ def assemble_ppe(pos, kind, mass, start, nbr, status, vhat, kcoef, numden, eps, 
                 w = -2.0 * vi * vj * (0.5 * (ki + kj)) * g * r2 / (r2 + eta2)
                 diag += w
                 if status[j] == ACTIVE or (soft is not None and soft[j] > 0.0):
-                    data[e] = -w
+                    if w != 0.0:
+                        indices[e] = j
+                        data[e] = -w
+                        e += 1
+                        if not np.isfinite(w):
+                            bad += 1
                 elif status[j] == DIRICHLET:
                     wall_src += w * pdir[j]
             elif kind[i] != INLET:
@@ -622,7 +632,7 @@ def assemble_ppe(pos, kind, mass, start, nbr, status, vhat, kcoef, numden, eps, 
                                               nrm[j, 0], nrm[j, 1], dx, dz)
         div[i] = dv
         if si == ACTIVE:
-            data[row] = diag
+            d = diag
             src = rho0 / dt * dv
             if _is_mobile(kind[i]):
                 # density relaxation only where particles can move to relax it (not in the
@@ -631,14 +641,27 @@ def assemble_ppe(pos, kind, mass, start, nbr, status, vhat, kcoef, numden, eps, 
             rhs[i] = -vi * src + wall_src
         elif soft_i:
             c = soft[i] * diag
-            data[row] = diag + c
+            d = diag + c
             rhs[i] = -vi * rho0 / dt * dv + wall_src + c * pdir[i]
         elif si == DIRICHLET:
-            data[row] = dref
+            d = dref
             rhs[i] = dref * pdir[i]
         else:
-            data[row] = dref
+            d = dref
             rhs[i] = 0.0
+        if d != 0.0:
+            indices[row] = i
+            data[row] = d
+            if not np.isfinite(d):
+                bad += 1
+        else:
+            # (no row with an unknown has a zero diagonal; kept exact all the same)
+            for k in range(row + 1, e):
+                indices[k - 1] = indices[k]
+                data[k - 1] = data[k]
+            e -= 1
+        rowlen[i] = e - row
+        nonfinite[i] = bad
 
 
 @nb.njit(cache=True, parallel=True)
