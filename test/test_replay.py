@@ -143,6 +143,42 @@ def test_ctrl_c_stops_cleanly(tmp_path):
     assert 'Traceback' not in err and '(stopped)' in err
 
 
+def test_shutdown_between_the_check_and_a_publish_is_a_stop(tmp_path, monkeypatch):
+    """Ctrl-C can shut rclpy down after the player's last check and before its next publish;
+    rcl then refuses the publish (RCLError "publisher's context is invalid", seen in CI under
+    load). The replay reports a stop, as for any other Ctrl-C, and raises nothing. Made
+    deterministic here: the wait before the second message shuts the context down and says
+    go on. And an error while the context is still up is not swallowed."""
+    import rclpy
+    monkeypatch.setenv('ROS_DOMAIN_ID', '74')
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    monkeypatch.setenv('ROS_LOG_DIR', str(tmp_path / 'ros_log'))
+    bag = _bag(tmp_path, n=5)
+    wait = replay.Player._wait
+    calls = []
+
+    def shut_down_then_go_on(self, target_ns, wall0, t0):
+        calls.append(target_ns)
+        if len(calls) == 2:
+            rclpy.shutdown(context=self.node.context)
+            return True
+        return wait(self, target_ns, wall0, t0)
+
+    monkeypatch.setattr(replay.Player, '_wait', shut_down_then_go_on)
+    lines = []
+    published, stopped = replay.replay(bag, rate=50.0, clock=100.0, log=lines.append)
+    assert stopped and published == 1 and len(calls) == 2, (published, stopped, calls)
+    assert lines[-1] == 'published 1 messages (stopped)'
+
+    def fail(self, target_ns, wall0, t0):
+        raise RuntimeError('a real fault')
+
+    monkeypatch.setattr(replay.Player, '_wait', fail)
+    with pytest.raises(RuntimeError, match='a real fault'):
+        replay.replay(bag, rate=50.0, log=lines.append)
+    assert not rclpy.ok()
+
+
 def _rosbags_bag(tmp_path):
     """A bag from rosbags' writer (an independent rosbag2 implementation), MCAP storage."""
     from rosbags.rosbag2 import StoragePlugin

@@ -146,7 +146,8 @@ class Player:
         self.published = 0
         self.last_clock = None
 
-    def _ok(self):
+    def running(self):
+        """Is rclpy's context still up (no shutdown, e.g. by Ctrl-C)?"""
         import rclpy
         return rclpy.ok(context=self.node.context)
 
@@ -160,7 +161,7 @@ class Player:
     def wait_for_subscribers(self, timeout):
         """Wait until each publisher has a subscriber, at most ``timeout`` s; False if not."""
         deadline = time.monotonic() + timeout
-        while self._ok():
+        while self.running():
             missing = [self.plan.outputs[t][0] for t, p in self.publishers.items()
                        if p.get_subscription_count() == 0]
             if not missing:
@@ -176,7 +177,7 @@ class Player:
         """Sleep until monotonic ``target_ns``, ticking /clock; False if rclpy shut down."""
         rate = self.plan.rate
         while True:
-            if not self._ok():
+            if not self.running():
                 return False
             now = time.monotonic_ns()
             if self.clock_pub is not None and now >= self._next_tick:
@@ -198,7 +199,7 @@ class Player:
         if delay > 0:
             deadline = time.monotonic_ns() + int(delay * 1e9)
             while time.monotonic_ns() < deadline:
-                if not self._ok():
+                if not self.running():
                     return False
                 time.sleep(min(0.02, max(0.0, (deadline - time.monotonic_ns()) * 1e-9)))
         self.last_clock = None
@@ -220,7 +221,8 @@ class Player:
         from rclpy.duration import Duration
         from rclpy.qos import ReliabilityPolicy
         for t, p in self.publishers.items():
-            if self.plan.outputs[t][3].reliability == ReliabilityPolicy.RELIABLE and self._ok():
+            reliable = self.plan.outputs[t][3].reliability == ReliabilityPolicy.RELIABLE
+            if reliable and self.running():
                 p.wait_for_all_acked(Duration(nanoseconds=int(timeout * 1e9)))
 
 
@@ -259,6 +261,13 @@ def replay(path, rate=1.0, start=0.0, duration=None, loop=False, clock=None, top
                     player.linger()
                     break
         except (KeyboardInterrupt, ExternalShutdownException):
+            stopped = True
+        except Exception:
+            # a shutdown (rclpy's Ctrl-C handler) that comes between the loop's check and a
+            # publish makes rcl refuse that publish ("publisher's context is invalid"): a
+            # stop, not a failure; anything raised while the context is still valid is one
+            if player is None or player.running():
+                raise
             stopped = True
         finally:
             if node is not None:
