@@ -8,7 +8,6 @@ the trapezoidal rule in theta (exact for trigonometric polynomials of degree < t
 
 import math
 
-import numba as nb
 import numpy as np
 import pytest
 from scipy import integrate
@@ -84,39 +83,6 @@ def test_numba_matches_numpy_reference():
     outside = r >= 2.0 * H
     assert outside.any() and np.all(w[outside] == 0.0) and np.all(g[outside] == 0.0)
     assert kernel.w_c2(0.0, H) == pytest.approx(7.0 / (4.0 * math.pi * H * H), rel=1e-15)
-
-
-@nb.njit
-def _pairs_in_a_loop(r, h):
-    """w_and_gradw and the single-value kernels side by side in one compiled loop over pairs,
-    as the passes call them (inlined, constants hoisted)."""
-    out = np.empty((r.shape[0], 4))
-    for k in range(r.shape[0]):
-        w, g = kernel.w_and_gradw(r[k], h)
-        out[k, 0] = w
-        out[k, 1] = g
-        out[k, 2] = kernel.w_c2(r[k], h)
-        out[k, 3] = kernel.gradw_factor(r[k], h)
-    return out
-
-
-@pytest.mark.parametrize('h', [H, 1.3 * 0.025, 1.3e-3, 0.39])
-def test_pair_kernel_gradient_equals_gradw_factor_bit_for_bit(h):
-    """The g of w_and_gradw(r, h) equals gradw_factor(r, h) exactly, called from Python and
-    inside a compiled loop, at 2000 radii in [0, 2.2h): density_pass stores its g for the PPE
-    assembly and the corrector (sph._stored_gradw), which must equal what they would evaluate
-    themselves, and the surface colour gradient it sums must equal surface_pressure's;
-    reference: gradw_factor, tolerance zero. Its W equals w_c2's to rounding (rtol 1e-14; the
-    two multiply the same factors in another order)."""
-    rng = np.random.default_rng(3)
-    r = rng.uniform(0.0, 2.2 * h, 2000)
-    r[:2] = (0.0, 2.0 * h)
-    out = _pairs_in_a_loop(r, h)
-    assert np.array_equal(out[:, 1], out[:, 3])
-    np.testing.assert_allclose(out[:, 0], out[:, 2], rtol=1e-14, atol=0.0)
-    for x in r[:200]:
-        assert kernel.w_and_gradw(x, h)[1] == kernel.gradw_factor(x, h)
-    assert (out[:, 1] < 0.0).sum() > 1500
 
 
 def test_gradient_factor_is_finite_difference_of_w():

@@ -39,33 +39,25 @@ def w_c2(r, h):
 
 
 @nb.njit(cache=True, fastmath=False, inline='always')
-def _gradw_coef(h):
-    """-5 sigma / h^2, the constant of g(r); one expression for :func:`gradw_factor` and
-    :func:`w_and_gradw`, so that the two give g bit for bit alike."""
-    return -5.0 * 7.0 / (4.0 * math.pi * h * h) / (h * h)
-
-
-@nb.njit(cache=True, fastmath=False, inline='always')
 def gradw_factor(r, h):
     """Scalar g(r) with grad_i W_ij = g(r) * r_ij (see module docstring)."""
     if r >= SUPPORT * h:
         return 0.0
     q = r * (1.0 / h)
     t = 1.0 - 0.5 * q
-    return _gradw_coef(h) * (t * t * t)
+    return -5.0 * 7.0 / (4.0 * math.pi * h * h) / (h * h) * t * t * t
 
 
 @nb.njit(cache=True, fastmath=False, inline='always')
 def w_and_gradw(r, h):
-    """(W(r, h), g(r)) together, sharing the common factors; g is :func:`gradw_factor`'s bit
-    for bit (a pass that needs both evaluates the polynomial once)."""
+    """(W(r, h), g(r)) together, sharing the common factors."""
     if r >= SUPPORT * h:
         return 0.0, 0.0
     q = r * (1.0 / h)
     t = 1.0 - 0.5 * q
     sig = 7.0 / (4.0 * math.pi * h * h)
     t3 = t * t * t
-    return sig * t3 * t * (1.0 + 2.0 * q), _gradw_coef(h) * t3
+    return sig * t3 * t * (1.0 + 2.0 * q), -5.0 * sig / (h * h) * t3
 
 
 def w_c2_np(r, h):

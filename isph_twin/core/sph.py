@@ -195,12 +195,13 @@ def density_pass(pos, vel, kind, mass, nrm, start, nbr, h, dx0, px, rho0, eta2, 
             dx, dz = _sep(xi, zi, pos, j, periodic, px, pz)
             r2 = dx * dx + dz * dz
             r = math.sqrt(r2)
-            w, g = w_and_gradw(r, h)       # g: gradw_factor's, bit for bit
-            if mob:
+            w, g = w_and_gradw(r, h)
+            if mob and (gradc is not None or gpair is not None):
+                gb = gradw_factor(r, h)
                 if gpair is not None:
-                    gpair[s] = g
+                    gpair[s] = gb
                 if gradc is not None:
-                    f = mass[j] / rho0 * g
+                    f = mass[j] / rho0 * gb
                     cgx += f * dx
                     cgz += f * dz
             r_ += mass[j] * w
@@ -301,10 +302,11 @@ def eddy_viscosity(pos, vel, kind, mass, start, nbr, h, px, rho0, cs2dx2, nu, nd
             j = nbr[s]
             dx, dz = _sep(xi, zi, pos, j, periodic, px, pz)
             r = math.sqrt(dx * dx + dz * dz)
-            w, g = w_and_gradw(r, h)          # as density_pass sums it, bit for bit
+            w, _ = w_and_gradw(r, h)          # as density_pass sums it, bit for bit
             nd += w
             if not _in_ppe(kind[j]):
                 continue
+            g = gradw_factor(r, h)
             vj = mass[j] / rho0
             m00 -= vj * g * dx * dx
             m01 -= vj * g * dx * dz
