@@ -24,11 +24,16 @@ velocity next to the bed exceeds the seed sand's u_bc (0.14 m/s: the jet does re
 would move sand; measured 0.32 m/s by 3 s, 0.09 m/s by 2.2 s: the starting jet's front, 5 B
 below the nozzle, passes 0.14 m/s next to the bed at 2.48 s), never exceeds the gravel's, and
 not one grain moves. The pool's pressure 0.3 m either side of the axis, 0.1 m above the bed,
-stays within 0.15 rho g H of hydrostatic below the pool level on every step from 1 s (measured
-largest 0.82 kPa, 0.12 rho g H; before the inlet's feed rows lost the static cap's Neumann jump
-and the bed's top row got the surface ramp, the pool's pressure fell by 6.7 kPa every 13 steps,
-with a nozzle row, and by 2-4.6 kPa whenever a bed corner's top row was flagged a free
-surface).
+against hydrostatic below the pool level, over the steps from 1 s: median within 0.05 rho g H,
+99th percentile within 0.15 rho g H, largest within 0.4 rho g H. The bounds come from the
+spread of seven runs whose water started 1e-9 m apart (2026-12-24; last bits decide which
+steps pulse): medians 106-158 Pa (0.015-0.023 rho g H), 99th percentiles 499-790 Pa (at most
+0.115), largest 817-2,007 Pa (at most 0.29; the unperturbed run's 817 Pa is the smallest of the
+seven, so a bound on every step at 0.15 rho g H, this test's before, held by luck). Before the
+inlet's feed rows lost the static cap's Neumann jump and the bed's top row got the surface
+ramp, the pool's pressure fell by 6.7 kPa every 13 steps (median +1.9 kPa), with a nozzle row,
+and by 2-4.6 kPa whenever a bed corner's top row was flagged a free surface: each of the three
+bounds fails on that.
 Seawall: the lab-scale overflow (config/seawall_overflow.yaml) runs through the nappe's impact
 and scours the landward ground next to the wall, conserving sand; below the crest it idles
 (no compute, state unchanged).
@@ -136,7 +141,11 @@ def test_jet_below_threshold_moves_nothing():
                    & (np.abs(st.pos[:, 1] - 0.1) < 0.03))
             far.append(np.mean(st.p[box] - rho_g * (level - st.pos[box, 1])))
     far = np.abs(far)
-    assert far.max() <= 0.15 * rho_g * case.info['water_depth'], (far.max(), np.median(far))
+    rho_g_h = rho_g * case.info['water_depth']
+    stats = (np.median(far), np.percentile(far, 99), far.max())
+    assert stats[0] <= 0.05 * rho_g_h, stats
+    assert stats[1] <= 0.15 * rho_g_h, stats
+    assert stats[2] <= 0.4 * rho_g_h, stats
     bed = case.bed
     # the jet did reach the bed: the velocity next to it exceeded what moves the seed's sand
     assert bed.max_ratio * u_bc > critical_velocity(0.0), bed.max_ratio
