@@ -46,15 +46,9 @@ def run(seed, jitter, t_end=3.0):
     far, when = [], []
     while case.t < t_end:
         case.step()
-        st = case.model.state
-        if case.t < 1.0:
-            continue
-        level = case.pool_level()
-        for xc in (-0.3, 0.3):
-            box = ((st.kind == sph.FLUID) & (np.abs(st.pos[:, 0] - xc) < 0.03)
-                   & (np.abs(st.pos[:, 1] - 0.1) < 0.03))
-            far.append(np.mean(st.p[box] - rho_g * (level - st.pos[box, 1])))
-            when.append(case.t)
+        if case.t >= 1.0:
+            far += [case.pool_pressure_excess(xc, 0.1) for xc in (-0.3, 0.3)]
+            when += [case.t, case.t]
     far = np.abs(far)
     k = int(np.argmax(far))
     rho_g_h = rho_g * case.info['water_depth']

@@ -46,7 +46,6 @@ import pytest
 
 from isph_twin import params
 from isph_twin.cases import build
-from isph_twin.core import sph
 from isph_twin.core.scour import critical_velocity
 
 B = 0.1
@@ -131,15 +130,9 @@ def test_jet_below_threshold_moves_nothing():
     far = []
     while case.t < 3.0:
         case.step()
-        st = case.model.state
-        if case.t < 1.0:
-            continue
-        # the pool's pressure away from the jet, against hydrostatic below the pool level
-        level = case.pool_level()
-        for xc in (-0.3, 0.3):
-            box = ((st.kind == sph.FLUID) & (np.abs(st.pos[:, 0] - xc) < 0.03)
-                   & (np.abs(st.pos[:, 1] - 0.1) < 0.03))
-            far.append(np.mean(st.p[box] - rho_g * (level - st.pos[box, 1])))
+        if case.t >= 1.0:
+            # the pool's pressure away from the jet, against hydrostatic below the pool level
+            far += [case.pool_pressure_excess(xc, 0.1) for xc in (-0.3, 0.3)]
     far = np.abs(far)
     rho_g_h = rho_g * case.info['water_depth']
     stats = (np.median(far), np.percentile(far, 99), far.max())

@@ -295,6 +295,18 @@ class VerticalJet(ScourCase):
             return 0.0
         return float(st.pos[m, 1].max()) + 0.5 * self.model.dx
 
+    def pool_pressure_excess(self, x, z, half=0.03):
+        """Mean pressure of the water within ``half`` [m] of (x, z), less the hydrostatic one
+        below :meth:`pool_level` [Pa] (nan where no water is there): how far the pool's
+        pressure strays from rest, away from the jet."""
+        st = self.model.state
+        box = ((st.kind == sph.FLUID) & (np.abs(st.pos[:, 0] - x) < half)
+               & (np.abs(st.pos[:, 1] - z) < half))
+        if not box.any():
+            return math.nan
+        rho_g = self.model.rho0 * abs(self.model.gz)
+        return float(np.mean(st.p[box] - rho_g * (self.pool_level() - st.pos[box, 1])))
+
     def set_speed(self, u):
         """Jet exit speed [m/s] (>= 0) from now on."""
         if not (isinstance(u, (int, float)) and math.isfinite(u)) or u < 0.0 or u > 20.0:
