@@ -344,6 +344,16 @@ PARAMS = {p.name: p for p in [
     _p('pipeline.bed_depth', 'm', 0.1, 'Depth of the sand layer.', 0.01, 100.0),
     _p('pipeline.ramp_time', 's', 1.0,
        'The current ramps linearly from rest to its value over this time.', 0.0, 1000.0),
+    _p('pipeline.onset', '-', 'sumer2001',
+       'Onset of scour below the pipe, which the lattice cannot resolve (the seepage gradient '
+       'at the contact of a cylinder with the bed is singular): sumer2001 opens a tunnel '
+       'under the pipe once the mean current exceeds the critical velocity of Sumer, '
+       'Truelsen, Sichmann & Fredsoe (2001) for its embedment; none leaves the onset to the '
+       'resolved flow and piping.', choices=('sumer2001', 'none')),
+    _p('pipeline.onset_rows', 'spacings', 3,
+       'Thickness of the tunnel the onset opens: the sand within this many spacings of the '
+       'underside of the pipe is piped away (3: the fewest particle rows through which the model '
+       'carries a gap flow; one row carries none).', 1, 50),
     _p('pipeline.drive_time', 's', 0.1,
        'Response time of the body force that holds the mean current at its value (a '
        'proportional-integral control of the driving pressure gradient of the channel).',

@@ -149,3 +149,66 @@ def test_comparison_with_mao():
     c = runner.pipeline_comparison(high)
     assert not c['within_band'] and c['worst_relative_error'] == pytest.approx(0.3, rel=0.05)
     assert 'plateau' not in c                           # 30 s does not reach it
+
+
+def test_onset_velocity_is_sumers():
+    """Sumer et al. (2001), currents: U_cr^2 / (g D (1 - n)(s - 1)) = 0.025 exp(9 e/D). Mao's
+    pipe resting on his sand: 0.110 m/s, a third of his current; buried a tenth of D deeper,
+    exp(0.45) times the U_cr^2; a gap under the pipe counts as resting."""
+    from isph_twin.core.scour import pipeline_onset_velocity as onset
+    u0 = onset(0.05, 0.0, 0.4, 2650.0)
+    assert u0 == pytest.approx(np.sqrt(0.025 * 9.81 * 0.05 * 0.6 * 1.65), rel=1e-12)
+    assert u0 == pytest.approx(0.110, abs=5e-4)
+    assert (onset(0.05, 0.005, 0.4, 2650.0) / u0) ** 2 == pytest.approx(np.exp(0.9), rel=1e-12)
+    assert onset(0.05, -0.01, 0.4, 2650.0) == u0
+    for bad in ((0.0, 0.0, 0.4, 2650.0), (0.05, 0.0, 1.0, 2650.0), (0.05, 0.0, 0.4, 900.0)):
+        with pytest.raises(ValueError):
+            onset(*bad)
+
+
+def _run_until(case, t_end):
+    while case.t < t_end:
+        case.step()
+
+
+def test_onset_opens_a_tunnel_when_the_current_passes_sumers_velocity():
+    """The current ramps to 0.35 m/s over 0.5 s: its mean passes U_cr = 0.110 m/s at about
+    0.16 s, and then (not before) the sand within 3 spacings of the pipe's underside is piped
+    away into the stream 3 D downstream; sand is conserved and the hole under the pipe is
+    S = 3 dx at least. The state protocol carries the onset (a resumed run does not open a
+    second tunnel)."""
+    case = build('pipeline_scour', _cfg())
+    dx, D = case.info['dx'], case.D
+    assert case.embedment() == pytest.approx(0.0, abs=1e-12)
+    assert case.onset_velocity() == pytest.approx(0.110, abs=5e-4)
+    while case.onset_time is None:
+        assert case.observe()['scour_onset'] == 0.0
+        u = case.observe()['mean_velocity']
+        assert u < case.onset_velocity() + 0.01
+        case.step()
+        assert case.t < 0.3
+    assert 0.14 < case.onset_time < 0.25
+    sus = case.state.kind == sph.SUSPENDED
+    assert sus.sum() == case.onset_grains > 0
+    assert np.all(case.state.pos[sus, 0] > 1.5 * D)    # carried off downstream, in the water
+    assert np.all(np.abs(case.state.pos[sus, 1] - 0.5 * case.Hw) < 2 * dx)
+    obs = case.observe()
+    assert obs['scour_onset'] == 1.0 and obs['S_over_D'] >= 3 * dx / D - 1e-9
+    assert abs(obs['x_at_S']) < 0.5 * D                 # under the pipe
+    assert case.embedment() < 0.0                      # a gap under the pipe now
+    assert case.bed.n_total() == case.bed.n_initial
+    saved = case.state_dict()
+    assert saved['scalars']['onset_time'] == case.onset_time
+    n = case.onset_grains
+    _run_until(case, case.t + 0.1)
+    assert case.onset_grains == n                      # once
+    case.load_state_dict(saved)
+    assert case.onset_time == saved['scalars']['onset_time']
+
+
+def test_no_onset_below_sumers_velocity_or_when_switched_off():
+    for over in ({'pipeline.velocity': 0.09}, {'pipeline.onset': 'none'}):
+        case = build('pipeline_scour', _cfg(**over))
+        _run_until(case, 0.6)
+        assert case.onset_time is None and case.onset_grains == 0, over
+        assert not (case.state.kind == sph.SUSPENDED).any(), over

@@ -20,6 +20,7 @@ from ..core import loads
 from ..core import sph
 from ..core.health import Limit
 from ..core.sand import SandBed
+from ..core.scour import pipeline_onset_velocity
 from ..core.solver import ISPH
 from ..core.solver import State
 from ..core.statedict import scalar_vars
@@ -600,6 +601,13 @@ class PipelineScour(ScourCase):
         self.speed = float(cfg['pipeline.velocity'])
         self.ramp = float(cfg['pipeline.ramp_time'])
         self.inlet = boundaries.CurrentDrive(cfg['pipeline.drive_time'])
+        self.zc, self.x0c = zc, x0
+        self.onset = cfg['pipeline.onset']
+        self.onset_rows = int(cfg['pipeline.onset_rows'])
+        self.onset_time = None               # when the onset opened the tunnel (None: not yet)
+        self.onset_grains = 0
+        self._onset_sand = (float(cfg['sand.porosity']), float(cfg['sand.grain_density']),
+                            float(rho0), float(cfg['solver.gravity']))
         info = {'D': D, 'U': self.speed, 'water_depth': Hw, 'length': L, 'bed_depth': Ds,
                 'sand_from': x_s0, 'sand_to': x_s1, 'dx': dx, 'D_over_dx': D / dx,
                 'reynolds': self.speed * D / nu, 'u_bc_flat': bed.u_bc_flat,
@@ -637,9 +645,55 @@ class PipelineScour(ScourCase):
         ramp = 1.0 if self.ramp <= 0.0 else min(1.0, self.t / self.ramp)
         self.inlet.set_target(self.speed * ramp)
         self.inlet.apply(self.model)
+        # before the step, whose neighbour list then sees the opened tunnel
+        if self.onset == 'sumer2001' and self.onset_time is None:
+            if boundaries.CurrentDrive.mean_velocity(self.model) >= self.onset_velocity():
+                self.onset_grains = self._open_tunnel()
+                self.onset_time = self.t
 
     def _after_step(self, dt):
         self.inlet.advance(self.model, dt)
+
+    def embedment(self):
+        """e [m]: how deep the pipe's underside lies in the bed (the highest bed surface
+        within half a spacing of the pipe's axis above the underside; below 0: a gap)."""
+        x, zb, _ = self.bed.profile()
+        under = np.abs(x) <= 0.5 * self.bed.dx + 1e-12
+        return float(zb[under].max()) - (self.zc - 0.5 * self.D)
+
+    def onset_velocity(self):
+        """Sumer et al. (2001)'s critical current for scour to break out below the pipe at
+        its present embedment (:func:`isph_twin.core.scour.pipeline_onset_velocity`)."""
+        return pipeline_onset_velocity(self.D, self.embedment(), *self._onset_sand)
+
+    def _open_tunnel(self):
+        """The onset (``pipeline.onset``): the grains within ``pipeline.onset_rows``
+        spacings of the pipe's underside pipe away, as the breakthrough of seepage and sand
+        under a pipe does. Each becomes suspended and trades places with the water particle
+        nearest to the point 3 D downstream of it at mid-depth (the piped sand carried off),
+        taking that particle's velocity; the water takes the grain's place at rest. Sand is
+        conserved. Returns the grains moved."""
+        bed, st = self.bed, self.model.state
+        occ, site = bed._grid()
+        ix, iz = np.nonzero(occ & (site >= 0))
+        c = bed.centre(ix, iz)
+        reach = 0.5 * self.D + self.onset_rows * bed.dx
+        under = np.hypot(c[:, 0], c[:, 1] - self.zc) < reach
+        water = np.flatnonzero(st.kind == sph.FLUID)
+        moved = 0
+        for i in site[ix[under], iz[under]]:
+            tx = self.x0c + (st.pos[i, 0] + 3.0 * self.D - self.x0c) % self.L
+            d2 = (st.pos[water, 0] - tx) ** 2 + (st.pos[water, 1] - 0.5 * self.Hw) ** 2
+            k = int(np.argmin(d2))
+            j = water[k]
+            water = np.delete(water, k)
+            st.pos[[i, j]] = st.pos[[j, i]]
+            st.vel[i] = st.vel[j]
+            st.vel[j] = 0.0
+            st.kind[i] = sph.SUSPENDED
+            st.eps[i] = 1.0
+            moved += 1
+        return moved
 
     def scour_below_pipe(self):
         """(S, x of the deepest point) [m]: the deepest scour within :attr:`s_window`."""
@@ -656,6 +710,8 @@ class PipelineScour(ScourCase):
         out['x_at_S'] = xs
         out['mean_velocity'] = boundaries.CurrentDrive.mean_velocity(self.model)
         out['body_force'] = self.inlet.force
+        out['onset_velocity'] = self.onset_velocity()
+        out['scour_onset'] = 0.0 if self.onset_time is None else 1.0
         return out
 
 

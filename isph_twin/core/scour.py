@@ -70,3 +70,29 @@ def fall_velocity(d=0.84e-3, rho_sp=1600.0, rho_l=1000.0, nu=1.0e-6, g=9.81):
     r = (rho_sp / rho_l - 1.0) * g
     k = 36.0 * nu * nu / (r * d ** 3)
     return (math.sqrt(2.0 / 3.0 + k) - math.sqrt(k)) * math.sqrt(r * d)
+
+
+# Sumer, Truelsen, Sichmann & Fredsoe (2001, Coastal Eng. 42, 313), steady current: the onset of
+# scour below a pipeline, U_cr^2 / (g D (1 - n)(s - 1)) = ONSET_A exp(ONSET_B e / D)
+ONSET_A = 0.025
+ONSET_B = 9.0
+
+
+def pipeline_onset_velocity(diameter, embedment, porosity, rho_sp, rho_l=1000.0, g=9.81):
+    """Current U_cr [m/s] above which scour breaks out below a pipeline of ``diameter`` D
+    resting ``embedment`` e in a sand bed of ``porosity`` n and grain density ``rho_sp``
+    (Sumer et al. 2001's criterion for currents, fitted to their tests for 0 <= e/D <= 0.5:
+    the seepage that the pressure difference across the pipe drives under it, i.e. piping,
+    starts the scour). An embedment below 0 (a gap under the pipe) counts as 0. Mao's (1986)
+    pipe (D = 0.05 m, n = 0.4, quartz) resting on the bed: 0.110 m/s."""
+    for name, v in (('diameter', diameter), ('g', g), ('rho_l', rho_l)):
+        if not v > 0.0:
+            raise ValueError(f'pipeline_onset_velocity: {name} must be positive, got {v}')
+    if not 0.0 <= porosity < 1.0:
+        raise ValueError(f'pipeline_onset_velocity: porosity must be in [0, 1), got {porosity}')
+    if rho_sp <= rho_l:
+        raise ValueError(f'pipeline_onset_velocity: grain density {rho_sp} must exceed {rho_l}')
+    e = max(float(embedment), 0.0)
+    s = rho_sp / rho_l
+    return math.sqrt(ONSET_A * math.exp(ONSET_B * e / diameter) * g * diameter
+                     * (1.0 - porosity) * (s - 1.0))
