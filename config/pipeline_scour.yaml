@@ -26,3 +26,5 @@ isph_twin:
       sand_downstream: 0.5  # [m]
       bed_depth: 0.1        # [m]
       ramp_time: 1.0        # [s]
+      onset: sumer2001      # scour breaks out once the current passes Sumer et al. 2001's U_cr
+      onset_rows: 3         # [spacings] the tunnel that the onset opens under the pipe

@@ -7,7 +7,10 @@ The sand sites under the pipe (in the top ``--rows`` rows of each column within 
 of it) become suspended grains; ``--into-stream`` swaps each with a water particle 0.15 m
 downstream at mid-depth (the tunnel's sand carried away), ``--keep-free`` keeps the opened
 sites free of deposits while the run lasts (a tunnel held open). Every 0.5 s it prints S/D,
-the largest u_t/u_bc over the surface grains within 2 D of the pipe and the bed's counters.
+the largest u_t/u_bc over the surface grains within 2 D of the pipe, its mean (over the
+surface grains and steps of the last 0.5 s) under the pipe and in its lee (R to 2 D
+downstream), and the bed's counters. The case's own onset (``pipeline.onset``) is switched
+off: the tunnel opened here stands in for it.
 """
 
 import argparse
@@ -53,18 +56,18 @@ def open_tunnel(case, rows, into_stream, keep_free):
     return n
 
 
-def near_pipe_ratio(case):
-    """Largest u_t / u_bc over the surface grains within 2 D of the pipe (as the bed samples
-    it)."""
+def near_pipe_ratios(case):
+    """u_t / u_bc of the surface grains within 2 D of the pipe (as the bed samples it), with
+    their x [m]."""
     bed, st, m = case.bed, case.model.state, case.model
     occ, site = bed._grid()
     solid = occ | bed.blocked
     ix, iz = np.nonzero(bed._surface_sites(solid) & (site >= 0))
     x = bed.x0 + (ix + 0.5) * bed.dx
     keep = np.abs(x) < 2.0 * case.D
-    ix, iz = ix[keep], iz[keep]
+    ix, iz, x = ix[keep], iz[keep], x[keep]
     if ix.size == 0:
-        return 0.0
+        return x, np.zeros(0)
     nrm, theta = sandmod._normals_at(solid, ix.astype(np.int64), iz.astype(np.int64),
                                      bed._gx, bed._gz, bed.dx * bed.dx)
     idx = site[ix, iz]
@@ -74,13 +77,13 @@ def near_pipe_ratio(case):
     sandmod.sample_velocity(idx, nrm, st.pos, st.vel, st.kind, m._start, m._nbr, bed.h, u,
                             wsum, zs)
     factor = bed.log_factor(zs - 0.5 * bed.dx)
-    top = 0.0
+    r = np.zeros(idx.size)
     for k in range(idx.size):
         if wsum[k] > 0.0:
             ut, ubc = sandmod._threshold_one(nrm[k, 0], nrm[k, 1], u[k, 0], u[k, 1], theta[k],
                                              bed._crit)
-            top = max(top, ut * factor[k] / max(ubc, 1e-12))
-    return top
+            r[k] = ut * factor[k] / max(ubc, 1e-12)
+    return x, r
 
 
 def main(argv=None):
@@ -98,6 +101,7 @@ def main(argv=None):
                     'sand.pickup_coefficient=0.0033')
     args = ap.parse_args(argv)
     cfg = params.load_config(args.config)
+    cfg['pipeline.onset'] = 'none'          # the tunnel is opened by hand here
     for item in args.set:
         name, value = parse_set(item)
         cfg[name] = value
@@ -106,20 +110,29 @@ def main(argv=None):
     t0 = time.perf_counter()
     next_out = 0.0
     top = 0.0
+    under, lee = [], []
     while case.t < args.duration:
         if not opened and case.t >= args.open:
             n = open_tunnel(case, args.rows, args.into_stream, args.keep_free)
             print(f'opened {n} sites at t = {case.t:.3f} s', flush=True)
             opened = True
         case.step()
-        top = max(top, near_pipe_ratio(case))
+        x, r = near_pipe_ratios(case)
+        if r.size:
+            top = max(top, float(r.max()))
+            R = 0.5 * case.D
+            under.extend(r[np.abs(x) < R])
+            lee.extend(r[(x > R) & (x < 2.0 * case.D)])
         if case.t >= next_out:
             o = case.observe()
             print(f't {case.t:6.2f} S/D {o["S_over_D"]:.3f} x_S {o["x_at_S"]:+.3f} '
-                  f'max u_t/u_bc near the pipe {top:.2f} suspended {case.bed.n_suspended()} '
+                  f'u_t/u_bc near the pipe: max {top:.2f}, mean under it '
+                  f'{np.mean(under) if under else 0.0:.2f}, in its lee (R..2D) '
+                  f'{np.mean(lee) if lee else 0.0:.2f}; suspended {case.bed.n_suspended()} '
                   f'{case.bed.counts} wall {time.perf_counter() - t0:.0f} s', flush=True)
             next_out += 0.5
             top = 0.0
+            under, lee = [], []
 
 
 if __name__ == '__main__':
