@@ -156,7 +156,9 @@ def test_node_publishes_records_and_logs_the_wall_load(client, tmp_path):
                           DOMAIN, tmp_path / 'node.log')
     try:
         # before any input: the configured level (0.15 m, below the 0.2-m crest)
-        client.spin_until(lambda: _load_is(client, 0.15) and client.count('probe_pressure_1')
+        # (every topic it reads below: they arrive in no fixed order)
+        client.spin_until(lambda: _load_is(client, 0.15) and client.count('probe_pressure_0')
+                          and client.count('probe_pressure_1')
                           and client.count('piping_safety_factor')
                           and client.count('scour_depth_stamped'), 90,
                           what='first load outputs', proc=proc)
