@@ -736,6 +736,34 @@ def test_wall_guard_moves_counts_and_leaves_resting_particles_alone():
         np.testing.assert_array_equal(pos[:4, 0], fluid[:, 0])
 
 
+def test_bed_guard_keeps_the_velocity_along_the_bed():
+    """sph.bed_guard on water sliding over a flat lattice bed (two rows of grains, top row's
+    centres at z = -dx/2): a particle 0.3 dx behind the top of a grain and 0.2 dx above the
+    bed surface (0.76 dx from that grain's centre, inside the gap of 0.8 dx) is moved back
+    along the line of centres, which points against the flow, but loses only its velocity into
+    the bed (the bed's normal), not the one along it: before 2026-12-25 it lost 15 % of its
+    speed along the bed on every such touch (u_x 0.1 -> 0.085 m/s), a drag of lattice-sized
+    roughness that slowed the pipeline case's gap flow."""
+    dx = 0.01
+    h = 1.3 * dx
+    cols = np.arange(-6, 7) * dx
+    sand = np.array([[x, -dx * (k + 0.5)] for k in range(2) for x in cols])
+    water = np.array([[-0.3 * dx, 0.2 * dx]])
+    pos = np.concatenate([water, sand])
+    kind = np.concatenate([[sph.FLUID], np.full(len(sand), sph.SAND)]).astype(np.int8)
+    vel = np.zeros_like(pos)
+    vel[0] = (0.1, -0.02)
+    start, nbr, _ = neighbours.neighbour_list(pos, 2 * h)
+    p = pos.copy()
+    hit = sph.bed_guard(p, vel, kind, start, nbr, 0.8 * dx, h, 0.0)
+    assert hit == 1
+    d = np.hypot(*(p[0] - (0.0, -0.5 * dx)))
+    assert d == pytest.approx(0.8 * dx, rel=1e-9)       # moved back to the gap
+    assert p[0, 0] < water[0, 0]                        # along the line of centres
+    assert vel[0, 0] == pytest.approx(0.1, rel=0.03)    # the flow along the bed stays
+    assert abs(vel[0, 1]) < 0.003                       # its motion into the bed is gone
+
+
 def test_bed_guard_does_not_push_water_into_a_wall():
     """sph.bed_guard at a wall's foot: a side wall (face x = 0, normals (-1, 0)) and the bed's
     first sand column dx/2 from it, as the scour cases lay them out. A water particle 0.1 dx in
@@ -759,11 +787,11 @@ def test_bed_guard_does_not_push_water_into_a_wall():
     vel = np.tile([-0.1, -0.1], (len(pos), 1))
     start, nbr, _ = neighbours.neighbour_list(pos, 2 * h)
     p = pos.copy()
-    sph.bed_guard(p, vel, kind, start, nbr, 0.8 * dx, 0.0, 0.0, normal, dx, 0.25 * dx)
+    sph.bed_guard(p, vel, kind, start, nbr, 0.8 * dx, h, 0.0, 0.0, normal, dx, 0.25 * dx)
     assert p[0, 0] >= water[0, 0] - 1e-15          # not pushed into the wall
     assert abs(p[0, 1] - water[0, 1]) < 1e-12       # the two grains' pushes cancel
     assert p[1, 0] >= 0.25 * dx - 1e-15 and p[1, 1] > water[1, 1]
     # without the walls' normals the bed guard pushes both towards the wall (the old rule)
     q = pos.copy()
-    sph.bed_guard(q, vel.copy(), kind, start, nbr, 0.8 * dx, 0.0)
+    sph.bed_guard(q, vel.copy(), kind, start, nbr, 0.8 * dx, h, 0.0)
     assert q[0, 0] < water[0, 0] and q[1, 0] < 0.25 * dx

@@ -513,7 +513,7 @@ class ISPH:
             warnings.append(f'wall guard moved {guarded} particles back in front of a wall')
         if self.has_bed:
             self.bed_guarded = k.bed_guard(st.pos, st.vel, st.kind, start, nbr,
-                                           self.bed_gap * self.dx, self.px, self.pz,
+                                           self.bed_gap * self.dx, self.h, self.px, self.pz,
                                            st.normal, self.dx, WALL_GAP * self.dx)
         st.t += dt
         st.step += 1

@@ -973,12 +973,22 @@ def wall_guard(pos, vel, kind, start, nbr, nrm, dx, gap, px, pz=0.0):
 
 
 @nb.njit(cache=True, parallel=True)
-def bed_guard(pos, vel, kind, start, nbr, gap, px, pz=0.0, nrm=None, dx=0.0, wall_gap=0.0):
+def bed_guard(pos, vel, kind, start, nbr, gap, h, px, pz=0.0, nrm=None, dx=0.0,
+              wall_gap=0.0):
     """Keep moving particles at least ``gap`` from the centres of the fixed porous particles
     (bed sand, rock), whose skeleton water cannot enter as particles: a moving particle
-    closer than that is moved back along the line of centres and loses its velocity towards
-    the grain (as :func:`wall_guard`). Returns the number of particles corrected. The
+    closer than that is moved back along the line of centres and loses its velocity into the
+    bed: the component along the bed's outward normal at the particle, -grad of the porous
+    particles' kernel sum (smoothing length ``h``) at it (the push's direction where that
+    vanishes). Returns the number of particles corrected. The
     positions are updated after the loop (gather, deterministic).
+
+    Only the normal component goes, not the one along the line of centres: the bed is a
+    lattice of grains a spacing apart, and water sliding over it touches a grain ahead of it
+    on the diagonal, whose line of centres points against the flow; removing the velocity
+    along it was a drag of lattice-sized roughness (the spacing, not the grains' 2.5 d) on
+    every such touch. In the pipeline case's tunnel it slowed the gap flow from 0.33 to
+    0.13 m/s over 10 s with an unchanged pressure difference across the pipe (2026-12-25).
 
     With the walls' geometric normals ``nrm`` (and the spacing ``dx``), the move never takes a
     particle closer than ``wall_gap`` to a wall face it faces (:func:`wall_guard`'s test, which
@@ -993,11 +1003,14 @@ def bed_guard(pos, vel, kind, start, nbr, gap, px, pz=0.0, nrm=None, dx=0.0, wal
     walls = nrm is not None
     hits = np.zeros(n, np.int64)
     shift = np.zeros((n, 2))
+    bnrm = np.zeros((n, 2))
     for i in nb.prange(n):
         if not _is_mobile(kind[i]):
             continue
         sx = 0.0
         sz = 0.0
+        cx = 0.0
+        cz = 0.0
         for s in range(start[i], start[i + 1]):
             j = nbr[s]
             kj = kind[j]
@@ -1005,9 +1018,21 @@ def bed_guard(pos, vel, kind, start, nbr, gap, px, pz=0.0, nrm=None, dx=0.0, wal
                 continue
             ddx, ddz = _sep(pos[i, 0], pos[i, 1], pos, j, periodic, px, pz)
             d = math.sqrt(ddx * ddx + ddz * ddz)
+            g = gradw_factor(d, h)
+            cx -= g * ddx
+            cz -= g * ddz
             if d < gap and d > 0.0:
                 sx += (gap - d) * ddx / d
                 sz += (gap - d) * ddz / d
+        if sx != 0.0 or sz != 0.0:
+            c = math.sqrt(cx * cx + cz * cz)
+            if c > 0.0:
+                bnrm[i, 0] = cx / c
+                bnrm[i, 1] = cz / c
+            else:
+                a = math.sqrt(sx * sx + sz * sz)
+                bnrm[i, 0] = sx / a
+                bnrm[i, 1] = sz / a
         if walls and (sx != 0.0 or sz != 0.0):
             for s in range(start[i], start[i + 1]):
                 j = nbr[s]
@@ -1031,13 +1056,14 @@ def bed_guard(pos, vel, kind, start, nbr, gap, px, pz=0.0, nrm=None, dx=0.0, wal
         if hits[i]:
             sx = shift[i, 0]
             sz = shift[i, 1]
-            a = math.sqrt(sx * sx + sz * sz)
             pos[i, 0] += sx
             pos[i, 1] += sz
-            vn = (vel[i, 0] * sx + vel[i, 1] * sz) / a
+            bx = bnrm[i, 0]
+            bz = bnrm[i, 1]
+            vn = vel[i, 0] * bx + vel[i, 1] * bz
             if vn < 0.0:
-                vel[i, 0] -= vn * sx / a
-                vel[i, 1] -= vn * sz / a
+                vel[i, 0] -= vn * bx
+                vel[i, 1] -= vn * bz
     return hits.sum()
 
 
