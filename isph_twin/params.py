@@ -354,6 +354,17 @@ PARAMS = {p.name: p for p in [
        'Thickness of the tunnel the onset opens: the sand within this many spacings of the '
        'underside of the pipe is piped away (3: the fewest particle rows through which the model '
        'carries a gap flow; one row carries none).', 1, 50),
+    _p('pipeline.approach', '-', 'log_law',
+       'Approach flow of the current: log_law relaxes the water over the fixed bed across the '
+       'periodic seam towards the shape of the log law of a rough bed (k_s = 2.5 d), keeping '
+       'its momentum, as the turbulence of a developed flume flow does before the pipe; none '
+       'lets the channel feed the pipe its '
+       'own wake (the 1-m channel carries the near-bed deficit round, 0.12 m/s at 1 cm above '
+       'the bed 4 D upstream by 5 s, where the log law gives 0.23).',
+       choices=('log_law', 'none')),
+    _p('pipeline.approach_time', 's', 0.02,
+       'Relaxation time of the approach flow towards the log law in the middle of the zone '
+       '(tapered to no relaxation at its ends).', 1.0e-4, 10.0),
     _p('pipeline.drive_time', 's', 0.1,
        'Response time of the body force that holds the mean current at its value (a '
        'proportional-integral control of the driving pressure gradient of the channel).',

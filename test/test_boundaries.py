@@ -1,6 +1,7 @@
 """Open boundaries (core/boundaries.py): inlet feed and outlet removal."""
 
 import numpy as np
+import pytest
 
 from isph_twin import params
 from isph_twin.core import geometry as geo
@@ -58,3 +59,49 @@ def test_outlet_removes_particles_and_model_keeps_running():
         info = model.step()
     assert np.isfinite(model.state.vel).all()
     assert len(np.unique(model.state.ids)) == model.state.n
+
+
+def test_approach_profile_gives_the_log_law_shape_and_keeps_the_momentum():
+    """ApproachProfile (the pipeline channel's approach flow): its shape's mean over the depth
+    is 1 (trapezoid rule on 200,001 points, within 1e-4) and it is the log law u ~ ln(z/z0)
+    (f(e z) - f(z) = 1 / (ln(H/z0) - 1)); in its zone (here wrapping across the seam of a 1-m
+    channel) a uniform stream relaxes towards k f(z) by sin^2(pi s) (1 - exp(-dt/tau)), s its
+    place along the zone, with k such that the streamwise momentum does not change (to 1e-12),
+    so the profile turns towards the log law's (slow at the bed, fast above) and vertical
+    motion decays by the same factor; at the zone's ends, outside it, for walls and sand,
+    nothing changes. Repeated, the zone's profile converges to k f(z) with k its mean."""
+    from types import SimpleNamespace
+    from isph_twin.core.boundaries import ApproachProfile
+    H, z0 = 0.23, 3.0e-5
+    ap = ApproachProfile(0.5, -0.3, H, z0, 0.02, 1.0)       # zone [0.5, 0.7) = [0.5, 0.6) + seam
+    z = np.linspace(0.0, H, 200001)
+    assert np.trapezoid(ap.shape(z), z) / H == pytest.approx(1.0, rel=1e-4)
+    assert ap.shape(0.01 * np.e) - ap.shape(0.01) == pytest.approx(
+        1.0 / (np.log(H / z0) - 1.0), rel=1e-12)
+    zone = np.array([[0.55, 0.005], [0.58, 0.05], [-0.35, 0.15], [-0.32, 0.2], [0.6, 0.1]])
+    other = np.array([[0.5, 0.05], [0.0, 0.05], [0.6, 0.05], [0.6, 0.05]])
+    pos = np.concatenate([zone, other])
+    kind = np.array([sph.FLUID] * 4 + [sph.SUSPENDED] + [sph.FLUID, sph.FLUID, sph.WALL,
+                                                         sph.SAND], np.int8)
+    vel = np.tile([0.3, 0.2], (len(pos), 1))
+    model = SimpleNamespace(state=SimpleNamespace(pos=pos, vel=vel.copy(), kind=kind))
+    dt = 0.001
+    ap.apply(model, dt)
+    got = model.state.vel
+    s = ((zone[:, 0] - 0.5) % 1.0) / 0.2
+    w = np.sin(np.pi * s) ** 2 * (1.0 - np.exp(-dt / 0.02))
+    assert np.sum(got[:5, 0] - 0.3) == pytest.approx(0.0, abs=1e-12)
+    assert got[0, 0] < 0.3 < got[3, 0]                   # slower at the bed, faster above
+    np.testing.assert_allclose(got[:5, 1], 0.2 * (1.0 - w), rtol=1e-12)
+    np.testing.assert_allclose(got[5], vel[5], atol=1e-15)   # the zone's end: no relaxation
+    np.testing.assert_array_equal(got[6:], vel[6:])          # outside; wall; sand
+    for _ in range(2000):
+        ap.apply(model, dt)
+    f = ap.shape(zone[:, 1])
+    k = got[:5, 0] / f
+    np.testing.assert_allclose(k, k.mean(), rtol=1e-5)
+    assert k.mean() == pytest.approx(0.3, rel=0.3)
+    with pytest.raises(ValueError):
+        ApproachProfile(0.5, -0.3, H, 0.0, 0.02, 1.0)
+    with pytest.raises(ValueError):
+        ApproachProfile(0.5, -0.3, H, z0, 0.0, 1.0)

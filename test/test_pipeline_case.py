@@ -53,6 +53,13 @@ def test_geometry(case):
     c = bed.centre(*np.nonzero(bed.blocked))
     assert np.all(np.hypot(c[:, 0], c[:, 1] - D / 2) < D / 2 + dx / 2)
     assert np.all(c[:, 1] > 0.0)
+    # the approach flow is held over the fixed bed across the seam, from the sand's
+    # downstream end round to its upstream end
+    ap, info = case.approach, case.info
+    assert ap.x0 == pytest.approx(info['sand_to'])
+    assert ap.length == pytest.approx(info['length'] - (info['sand_to'] - info['sand_from']))
+    assert ap.depth == pytest.approx(case.Hw)
+    assert build('pipeline_scour', _cfg(**{'pipeline.approach': 'none'})).approach is None
 
 
 def _bed_head_drop(case):

@@ -19,6 +19,7 @@ from ..core import geometry as geo
 from ..core import loads
 from ..core import sph
 from ..core.health import Limit
+from ..core.sand import ROUGHNESS_GRAINS
 from ..core.sand import SandBed
 from ..core.scour import pipeline_onset_velocity
 from ..core.solver import ISPH
@@ -601,6 +602,13 @@ class PipelineScour(ScourCase):
         self.speed = float(cfg['pipeline.velocity'])
         self.ramp = float(cfg['pipeline.ramp_time'])
         self.inlet = boundaries.CurrentDrive(cfg['pipeline.drive_time'])
+        # the developed flume flow that reaches the pipe, held over the fixed bed across the
+        # seam (None: the channel's own wake comes round)
+        self.approach = None
+        if cfg['pipeline.approach'] == 'log_law':
+            self.approach = boundaries.ApproachProfile(
+                x_s1, x_s0, Hw, ROUGHNESS_GRAINS * float(cfg['sand.grain_diameter']) / 30.0,
+                float(cfg['pipeline.approach_time']), L)
         self.zc, self.x0c = zc, x0
         self.onset = cfg['pipeline.onset']
         self.onset_rows = int(cfg['pipeline.onset_rows'])
@@ -652,6 +660,8 @@ class PipelineScour(ScourCase):
                 self.onset_time = self.t
 
     def _after_step(self, dt):
+        if self.approach is not None:
+            self.approach.apply(self.model, dt)
         self.inlet.advance(self.model, dt)
 
     def embedment(self):

@@ -265,6 +265,65 @@ class CurrentDrive:
         self.integral += (self.target - self.mean_velocity(model)) * dt / self.tau ** 2
 
 
+KAPPA = 0.41                                 # von Karman's constant
+
+
+class ApproachProfile:
+    """A relaxation zone that holds the approach flow of a periodic channel at the shape of the
+    log law of a rough bed, as the turbulence of a developed flume flow does before it reaches
+    an obstacle: without it the channel feeds the obstacle its own wake (Mao's pipeline case).
+
+    Shape f(z) = ln(z/z0) / (ln(H/z0) - 1) for z > z0 (0 below), whose mean over the depth
+    [0, H] is 1 exactly (the integral of ln(z/z0) over [0, H] is H (ln(H/z0) - 1)); z0 the
+    roughness length, z measured from the bed at z = 0. In the zone [x0, x1) of the periodic
+    channel (of length ``period``; the zone may wrap across the seam) each water and
+    suspended-sand particle's velocity relaxes towards (k f(z), 0):
+        v <- v + c (v_target - v),   c = sin^2(pi s) (1 - exp(-dt / tau)),
+    s in [0, 1) its place along the zone (the relaxation is strongest in the middle and
+    vanishes at both ends), with k such that the relaxation neither adds nor removes momentum
+    along the channel (sum of c (k f - u) = 0): it only redistributes the zone's momentum over
+    the depth, as turbulent mixing does, and what drives the current stays the channel's body
+    force (:class:`CurrentDrive`). Nothing evolves: the class has no state of its own.
+    """
+
+    def __init__(self, x0, x1, depth, z_rough, tau, period):
+        if not (math.isfinite(tau) and tau > 0.0):
+            raise ValueError(f'approach relaxation time must be finite and > 0, got {tau}')
+        if not 0.0 < z_rough < depth:
+            raise ValueError(f'roughness length {z_rough} m must lie in (0, depth = {depth} m)')
+        self.period = float(period)
+        self.x0 = float(x0)
+        self.length = (float(x1) - float(x0)) % self.period
+        if self.length <= 0.0:
+            raise ValueError('approach zone has no length')
+        self.depth, self.z_rough, self.tau = float(depth), float(z_rough), float(tau)
+        self.norm = math.log(self.depth / self.z_rough) - 1.0
+
+    def shape(self, z):
+        """f(z): the log law's velocity over its mean over the depth."""
+        z = np.asarray(z, float)
+        return np.log(np.maximum(z, self.z_rough) / self.z_rough) / self.norm
+
+    def apply(self, model, dt):
+        """Relax the velocities in the zone over a step of length dt towards the log law's
+        shape with the zone's own momentum."""
+        st = model.state
+        s = ((st.pos[:, 0] - self.x0) % self.period) / self.length
+        sel = ((s < 1.0) & ((st.kind == sph.FLUID) | (st.kind == sph.SUSPENDED))
+               & (st.pos[:, 1] > 0.0))
+        if not sel.any():
+            return
+        c = np.sin(math.pi * s[sel]) ** 2 * (1.0 - math.exp(-dt / self.tau))
+        f = self.shape(st.pos[sel, 1])
+        u = st.vel[sel, 0]
+        cf = float(np.dot(c, f))
+        if cf <= 0.0:
+            return
+        k = float(np.dot(c, u)) / cf
+        st.vel[sel, 0] = u + c * (k * f - u)
+        st.vel[sel, 1] -= c * st.vel[sel, 1]
+
+
 def remove_outside_counted(model, x0, x1, z0, z1):
     """Outlet for scour cases: remove water and suspended sand outside the box; returns
     (water removed, sand removed)."""
