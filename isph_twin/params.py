@@ -430,6 +430,10 @@ PARAMS = {p.name: p for p in [
        'Good steps per level of time-step restoration after a fault.', 1, 1000000),
     _p('supervisor.cfl_limit', '-', 1.0,
        'Post-step Courant number max|v| dt / h that counts as a fault.', 0.01, 100.0),
+    _p('supervisor.speed_factor', '-', 4.0,
+       'A moving particle faster than this times the free-fall speed over the height of the '
+       'domain counts as a diverged step (the adaptive step shrinks with the speed, so the '
+       'Courant test alone lets a blowing-up flow step on ever more slowly).', 1.0, 1.0e6),
     _p('supervisor.ppe_factor', '-', 10.0,
        'A PPE residual above this times solver.ppe_tol counts as non-convergence.',
        1.0, 1.0e12),

@@ -65,6 +65,10 @@ def _inject(tw, action, at, times=1, when=None):
             info.codes += ('ppe_not_converged',)        # the step's own code, not its text
         elif action == 'cfl':
             st.vel[k] = (3.0 * model.h / info.dt, 0.0)
+        elif action == 'fast':
+            # a flow blowing up: faster than water can move in the box (in the run that
+            # found it the adaptive step had shrunk with the speed: no Courant violation)
+            st.vel[k] = (1.0e6, 0.0)
         return info
 
     model.step = step
@@ -102,7 +106,7 @@ def _finite(tw):
 
 @pytest.mark.parametrize('action, kind', [
     ('raise', 'nonfinite'), ('nan', 'nonfinite'), ('kick', 'out_of_bounds'), ('ppe', 'ppe'),
-    ('ppe_warning', 'ppe'), ('cfl', 'cfl'), ('exception', 'exception')])
+    ('ppe_warning', 'ppe'), ('cfl', 'cfl'), ('exception', 'exception'), ('fast', 'diverged')])
 def test_a_fault_is_rolled_back_retried_with_a_smaller_step_then_the_step_is_restored(
         cfg, flowing, action, kind):
     tw = _flowing(cfg, flowing)
@@ -211,6 +215,7 @@ def test_bad_settings_are_refused(cfg):
     tw = Twin(cfg)
     for kw in (dict(dt_factor=1.0), dict(dt_factor=0.0), dict(max_retries=-1),
                dict(keep_every=0), dict(restore_after=0), dict(cfl_limit=0.0),
+               dict(speed_factor=0.5),
                dict(ppe_factor=0.5)):
         with pytest.raises(ValueError):
             Supervisor(tw, **kw)

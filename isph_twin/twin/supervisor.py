@@ -15,7 +15,11 @@ Faults (``Fault.kind``), checked after every step that moved the model:
   SimulationDiverged of kind 'nonfinite');
 - ``out_of_bounds``: a moving particle outside the model's bounds (or SimulationDiverged of
   kind 'out_of_bounds');
-- ``diverged``: another SimulationDiverged;
+- ``diverged``: another SimulationDiverged, or a moving particle faster than ``speed_factor``
+  times the free-fall speed over the height of the model's domain, sqrt(2 g (z1 - z0)) (no
+  water in that box moves so fast; the adaptive step shrinks with the speed, so the Courant test
+  never sees such a flow: a pipeline run at D/dx = 20 whose speeds grew to 1e28 m/s stepped on
+  with ever smaller steps for 25 minutes, 2026-12-25; no bound without bounds or gravity);
 - ``ppe``: the pressure solve did not converge (residual above ``ppe_factor`` x solver.ppe_tol,
   not finite, or the step's code ``ppe_not_converged``);
 - ``cfl``: the step moved a particle too far, max|v| dt > ``cfl_limit`` h after the step, or a
@@ -97,10 +101,11 @@ class Supervisor:
     step reduction per fault; ``keep_every``: good steps between snapshots; ``restore_after``:
     good steps per level of step restoration; ``cfl_limit``: post-step Courant number max|v|
     dt / h that counts as a fault; ``ppe_factor``: PPE residual over solver.ppe_tol that counts
-    as non-convergence; ``clock``: wall-clock source for the fault records."""
+    as non-convergence; ``speed_factor``: a speed above this times the free-fall speed over the
+    domain's height counts as diverged; ``clock``: wall-clock source for the fault records."""
 
     def __init__(self, twin, max_retries=3, dt_factor=0.5, keep_every=1, restore_after=20,
-                 cfl_limit=1.0, ppe_factor=10.0, clock=time.time):
+                 cfl_limit=1.0, ppe_factor=10.0, speed_factor=4.0, clock=time.time):
         if int(max_retries) < 0:
             raise ValueError(f'max_retries must be >= 0, got {max_retries!r}')
         if not 0.0 < float(dt_factor) < 1.0:
@@ -109,6 +114,8 @@ class Supervisor:
             raise ValueError('keep_every and restore_after must be >= 1')
         if not (float(cfl_limit) > 0.0 and float(ppe_factor) >= 1.0):
             raise ValueError('cfl_limit must be > 0 and ppe_factor >= 1')
+        if not float(speed_factor) >= 1.0:
+            raise ValueError(f'speed_factor must be >= 1, got {speed_factor!r}')
         self.twin = twin
         self.max_retries = int(max_retries)
         self.dt_factor = float(dt_factor)
@@ -116,6 +123,7 @@ class Supervisor:
         self.restore_after = int(restore_after)
         self.cfl_limit = float(cfl_limit)
         self.ppe_factor = float(ppe_factor)
+        self.speed_factor = float(speed_factor)
         self.clock = clock
         self.counters = {k: 0 for k in FAULT_KINDS}
         self.totals = dict(good_steps=0, faults=0, rollbacks=0, retries=0, steps_lost=0,
@@ -200,6 +208,15 @@ class Supervisor:
             self._since_restore = 0
 
     # ------------------------------------------------------------------ checks
+    def speed_bound(self):
+        """[m/s] ``speed_factor`` sqrt(2 g (z1 - z0)) over the model's domain bounds
+        (inf without bounds or gravity)."""
+        m = self.model
+        g = abs(float(m.gz))
+        if m.bounds is None or not g > 0.0:
+            return math.inf
+        return self.speed_factor * math.sqrt(2.0 * g * (m.bounds[3] - m.bounds[2]))
+
     def _check(self, rep):
         """The fault of a completed step (kind, message), or None."""
         if rep.idle:
@@ -225,9 +242,14 @@ class Supervisor:
         if 'ppe_not_converged' in rep.codes:
             return 'ppe', f'PPE did not converge: residual {res:.3g} after ' \
                           f'{rep.ppe_iterations} iterations'
+        vmax = float(sph.max_speed(st.vel, st.kind))
+        bound = self.speed_bound()
+        if vmax > bound:
+            return 'diverged', f'max speed {vmax:.3g} m/s after the step to t = {st.t:.6g} s ' \
+                               f'exceeds {self.speed_factor:g} times the free-fall speed over ' \
+                               f'the height of the domain ({bound:.3g} m/s): no longer water'
         if 'dt_over_cfl' in rep.codes:
             return 'cfl', f'the step {rep.dt:.3g} s exceeds the CFL limit of the flow'
-        vmax = float(sph.max_speed(st.vel, st.kind))
         courant = vmax * float(rep.dt) / m.h
         if not math.isfinite(courant) or courant > self.cfl_limit:
             return 'cfl', f'CFL violation: max speed {vmax:.3g} m/s x dt {rep.dt:.3g} s = ' \
@@ -380,4 +402,5 @@ def from_config(twin, cfg):
                       keep_every=cfg['supervisor.keep_every'],
                       restore_after=cfg['supervisor.restore_after'],
                       cfl_limit=cfg['supervisor.cfl_limit'],
-                      ppe_factor=cfg['supervisor.ppe_factor'])
+                      ppe_factor=cfg['supervisor.ppe_factor'],
+                      speed_factor=cfg['supervisor.speed_factor'])
