@@ -22,7 +22,6 @@ from isph_twin import cases
 from isph_twin import params
 from isph_twin.cli import parse_set
 from isph_twin.core import sph
-from isph_twin.core.sand import ROUGHNESS_GRAINS
 
 
 def sample(case):
@@ -58,7 +57,7 @@ def main(argv=None):
     cfg = params.validate(cfg)
     case = cases.build('pipeline_scour', cfg)
     dx = case.model.dx
-    z0 = ROUGHNESS_GRAINS * float(cfg['sand.grain_diameter']) / 30.0
+    z0 = case.bed.z_rough
     # the log law's mean over the approach sample's rows (the water from 0.3 dx to 2 dx)
     zz = np.linspace(0.3 * dx, 2.0 * dx, 200)
     law = case.speed * np.mean(np.log(zz / z0)) / (np.log(case.Hw / z0) - 1.0)

@@ -19,7 +19,6 @@ from ..core import geometry as geo
 from ..core import loads
 from ..core import sph
 from ..core.health import Limit
-from ..core.sand import ROUGHNESS_GRAINS
 from ..core.sand import SandBed
 from ..core.scour import pipeline_onset_velocity
 from ..core.solver import ISPH
@@ -607,8 +606,7 @@ class PipelineScour(ScourCase):
         self.approach = None
         if cfg['pipeline.approach'] == 'log_law':
             self.approach = boundaries.ApproachProfile(
-                x_s1, x_s0, Hw, ROUGHNESS_GRAINS * float(cfg['sand.grain_diameter']) / 30.0,
-                float(cfg['pipeline.approach_time']), L)
+                x_s1, x_s0, Hw, bed.z_rough, float(cfg['pipeline.approach_time']), L)
         self.zc, self.x0c = zc, x0
         self.onset = cfg['pipeline.onset']
         self.onset_rows = int(cfg['pipeline.onset_rows'])

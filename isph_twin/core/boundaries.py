@@ -265,9 +265,6 @@ class CurrentDrive:
         self.integral += (self.target - self.mean_velocity(model)) * dt / self.tau ** 2
 
 
-KAPPA = 0.41                                 # von Karman's constant
-
-
 class ApproachProfile:
     """A relaxation zone that holds the approach flow of a periodic channel at the shape of the
     log law of a rough bed, as the turbulence of a developed flume flow does before it reaches

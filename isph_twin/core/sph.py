@@ -1009,8 +1009,6 @@ def bed_guard(pos, vel, kind, start, nbr, gap, h, px, pz=0.0, nrm=None, dx=0.0,
             continue
         sx = 0.0
         sz = 0.0
-        cx = 0.0
-        cz = 0.0
         for s in range(start[i], start[i + 1]):
             j = nbr[s]
             kj = kind[j]
@@ -1018,13 +1016,22 @@ def bed_guard(pos, vel, kind, start, nbr, gap, h, px, pz=0.0, nrm=None, dx=0.0,
                 continue
             ddx, ddz = _sep(pos[i, 0], pos[i, 1], pos, j, periodic, px, pz)
             d = math.sqrt(ddx * ddx + ddz * ddz)
-            g = gradw_factor(d, h)
-            cx -= g * ddx
-            cz -= g * ddz
             if d < gap and d > 0.0:
                 sx += (gap - d) * ddx / d
                 sz += (gap - d) * ddz / d
         if sx != 0.0 or sz != 0.0:
+            # the bed's normal, for the few particles moved (not every particle every step)
+            cx = 0.0
+            cz = 0.0
+            for s in range(start[i], start[i + 1]):
+                j = nbr[s]
+                kj = kind[j]
+                if kj != SAND and kj != ROCK:
+                    continue
+                ddx, ddz = _sep(pos[i, 0], pos[i, 1], pos, j, periodic, px, pz)
+                g = gradw_factor(math.sqrt(ddx * ddx + ddz * ddz), h)
+                cx -= g * ddx
+                cz -= g * ddz
             c = math.sqrt(cx * cx + cz * cz)
             if c > 0.0:
                 bnrm[i, 0] = cx / c
