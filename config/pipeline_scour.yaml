@@ -14,6 +14,9 @@ isph_twin:
       dt: 0.0               # adaptive
       dt_max: 0.001         # [s]
       clamp_negative_pressure: false    # closed channel: no free surface
+      shifting: 3.0         # closed water: at 2 a void opened over the sand's upstream end at
+                            # D/dx = 20 and blew the run up at 6.6 s (README, "A void in the
+                            # closed channel"); Skillen et al. 2013 give A in [1, 6]
     sand:
       grain_diameter: 3.6e-04   # [m] Mao 1986
       grain_density: 2650.0     # [kg/m^3] quartz

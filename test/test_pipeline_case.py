@@ -84,12 +84,13 @@ def test_current_is_held_and_walls_hold():
     sink in the pore water that grows over the run). Bound 0.5 cm (50 Pa, half a spacing of
     hydrostatic head)."""
     case = build('pipeline_scour', _cfg())
-    crossed = surface = 0
+    crossed = surface = voids = 0
     drops = []
     while case.t < 3.0:
         r = case.step()
         crossed += r.crossed
         surface = max(surface, r.n_surface)
+        voids = max(voids, case.model.void_particles())
         if case.t >= 0.5 * (len(drops) + 1):
             drops.append(_bed_head_drop(case))
     assert len(drops) == 6
@@ -99,10 +100,32 @@ def test_current_is_held_and_walls_hold():
     assert obs['max_speed'] > 0.35                     # the flow speeds up over the pipe
     assert crossed == 0
     assert surface == 0                                # a closed channel has no free surface
+    assert voids == 0                                  # ... and no cavity
     assert case.bed.n_total() == case.bed.n_initial
     occ, _ = case.bed._grid()
     assert not (occ & case.bed.blocked).any()
     assert np.isfinite(case.state.vel).all()
+
+
+def test_a_void_in_the_closed_channel_is_seen():
+    """Water particles bordering a cavity in the closed channel are counted (observe()'s
+    ``void_particles``, checked by the case's limits): none in the channel as built, the ring
+    round a hole of 2 spacings' radius cut out of the water at mid-depth once it is."""
+    case = build('pipeline_scour', _cfg())
+    case.step()
+    assert case.model.void_particles() == 0
+    assert case.observe()['void_particles'] == 0.0
+    st, dx = case.state, case.info['dx']
+    centre = np.array([-2.0 * case.D, 0.5 * case.Hw])
+    hole = (st.kind == sph.FLUID) & (np.hypot(*(st.pos - centre).T) < 2.0 * dx)
+    assert hole.sum() >= 5
+    case.model.remove_particles(hole)
+    case.step()
+    ring = np.hypot(*(case.state.pos - centre).T) < 3.1 * dx
+    n = case.model.void_particles()
+    assert 4 <= n <= np.count_nonzero(ring & (case.state.kind == sph.FLUID))
+    assert case.observe()['void_particles'] == n
+    assert any(lim.key == 'void_particles' for lim in case.limits)
 
 
 def test_input_checks(case):

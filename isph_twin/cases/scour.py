@@ -26,6 +26,10 @@ from ..core.solver import State
 from ..core.statedict import scalar_vars
 from ..params import model_config
 
+# the pipeline channel's limit on water particles bordering a void, as a fraction of its water
+# (PipelineScour.limits; README "A void in the closed channel")
+VOID_FRACTION = 5e-4
+
 
 @dataclass
 class ScourStep:
@@ -711,6 +715,16 @@ class PipelineScour(ScourCase):
         k = int(np.argmax(depth))
         return float(depth[k]), float(x[m][k])
 
+    @property
+    def limits(self):
+        """The scour cases' limits and, the channel being closed water, no void: at most
+        :data:`VOID_FRACTION` of the water particles (and at least 2) may border one
+        (:meth:`isph_twin.core.solver.ISPH.void_particles`)."""
+        n = int(np.count_nonzero(self.state.kind == sph.FLUID))
+        return super().limits + [Limit(
+            'void_particles', max(2.0, VOID_FRACTION * n),
+            what='water particles bordering a void in the closed channel')]
+
     def observe(self, model=None):
         out = super().observe(model)
         s, xs = self.scour_below_pipe()
@@ -720,6 +734,7 @@ class PipelineScour(ScourCase):
         out['body_force'] = self.inlet.force
         out['onset_velocity'] = self.onset_velocity()
         out['scour_onset'] = 0.0 if self.onset_time is None else 1.0
+        out['void_particles'] = float(self.model.void_particles())
         return out
 
 

@@ -39,6 +39,9 @@ from .ppe import PressureSolver
 # the closest a moving particle may come to a wall face, over dx: the wall guard's gap, which
 # the bed guard also keeps (sph.wall_guard, sph.bed_guard)
 WALL_GAP = 0.25
+# a water particle in closed water (no free surface) with under this fraction of a full
+# kernel's number density borders a void (ISPH.void_particles)
+VOID_RATIO = 0.8
 
 
 class SimulationDiverged(RuntimeError):
@@ -383,6 +386,23 @@ class ISPH:
         """Any fixed porous particles (bed sand, rock)?"""
         k = self.state.kind
         return bool(np.any((k == sph.SAND) | (k == sph.ROCK)))
+
+    def void_particles(self, ratio=VOID_RATIO):
+        """Water particles inside the ``no_surface`` boxes whose number density at the last
+        step was below ``ratio`` n0. There the water has no free surface, and every neighbour
+        (water, wall, bed) counts in the number density, so a particle short of a fifth of
+        its kernel borders a void: closed water that has opened a cavity, which the projection
+        cannot close and which fed the blow-up of the pipeline case at D/dx = 20 (README,
+        "A void in the closed channel"). 0 before the first step."""
+        st = self.state
+        if not self.no_surface or self.numden.shape[0] != st.n or not np.any(self.numden):
+            return 0
+        thin = (st.kind == sph.FLUID) & (self.numden < ratio * self.n0)
+        inside = np.zeros(st.n, dtype=bool)
+        for x0, x1, z0, z1 in self.no_surface:
+            inside |= ((st.pos[:, 0] > x0) & (st.pos[:, 0] < x1) & (st.pos[:, 1] > z0)
+                       & (st.pos[:, 1] < z1))
+        return int(np.count_nonzero(thin & inside))
 
     def _reorder(self):
         order = neighbours.cell_order(self.state.pos, self.rc, self.px, self.x0, self.bounds,
