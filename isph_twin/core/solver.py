@@ -398,11 +398,15 @@ class ISPH:
         if not self.no_surface or self.numden.shape[0] != st.n or not np.any(self.numden):
             return 0
         thin = (st.kind == sph.FLUID) & (self.numden < ratio * self.n0)
-        inside = np.zeros(st.n, dtype=bool)
+        return int(np.count_nonzero(thin & self._in_no_surface()))
+
+    def _in_no_surface(self):
+        """Which particles lie inside one of the ``no_surface`` boxes (x0, x1, z0, z1)."""
+        x, z = self.state.pos[:, 0], self.state.pos[:, 1]
+        inside = np.zeros(self.state.n, dtype=bool)
         for x0, x1, z0, z1 in self.no_surface:
-            inside |= ((st.pos[:, 0] > x0) & (st.pos[:, 0] < x1) & (st.pos[:, 1] > z0)
-                       & (st.pos[:, 1] < z1))
-        return int(np.count_nonzero(thin & inside))
+            inside |= (x > x0) & (x < x1) & (z > z0) & (z < z1)
+        return inside
 
     def _reorder(self):
         order = neighbours.cell_order(self.state.pos, self.rc, self.px, self.x0, self.bounds,
@@ -460,9 +464,8 @@ class ISPH:
                     self.gamma_p, self.gx, self.gz, dt, self.vhat, self.kcoef)
         n_surf = k.classify(st.kind, self.numden, self.nfluid, self.n0, self.beta,
                             self.status)
-        for x0, x1, z0, z1 in self.no_surface:
-            inside = ((self.status == sph.DIRICHLET) & (st.pos[:, 0] > x0)
-                      & (st.pos[:, 0] < x1) & (st.pos[:, 1] > z0) & (st.pos[:, 1] < z1))
+        if self.no_surface:
+            inside = (self.status == sph.DIRICHLET) & self._in_no_surface()
             if inside.any():
                 self.status[inside] = sph.ACTIVE
                 n_surf -= int(np.count_nonzero(inside))

@@ -972,6 +972,24 @@ def wall_guard(pos, vel, kind, start, nbr, nrm, dx, gap, px, pz=0.0):
     return hits.sum(), behind.sum()
 
 
+@nb.njit(cache=True, inline='always')
+def _bed_normal(i, pos, kind, start, nbr, h, periodic, px, pz):
+    """-grad of the fixed porous particles' (bed sand, rock) kernel sum at particle i, not
+    normalised: the bed's outward normal there (:func:`bed_guard`)."""
+    cx = 0.0
+    cz = 0.0
+    for s in range(start[i], start[i + 1]):
+        j = nbr[s]
+        kj = kind[j]
+        if kj != SAND and kj != ROCK:
+            continue
+        ddx, ddz = _sep(pos[i, 0], pos[i, 1], pos, j, periodic, px, pz)
+        g = gradw_factor(math.sqrt(ddx * ddx + ddz * ddz), h)
+        cx -= g * ddx
+        cz -= g * ddz
+    return cx, cz
+
+
 @nb.njit(cache=True, parallel=True)
 def bed_guard(pos, vel, kind, start, nbr, gap, h, px, pz=0.0, nrm=None, dx=0.0,
               wall_gap=0.0):
@@ -1021,17 +1039,7 @@ def bed_guard(pos, vel, kind, start, nbr, gap, h, px, pz=0.0, nrm=None, dx=0.0,
                 sz += (gap - d) * ddz / d
         if sx != 0.0 or sz != 0.0:
             # the bed's normal, for the few particles moved (not every particle every step)
-            cx = 0.0
-            cz = 0.0
-            for s in range(start[i], start[i + 1]):
-                j = nbr[s]
-                kj = kind[j]
-                if kj != SAND and kj != ROCK:
-                    continue
-                ddx, ddz = _sep(pos[i, 0], pos[i, 1], pos, j, periodic, px, pz)
-                g = gradw_factor(math.sqrt(ddx * ddx + ddz * ddz), h)
-                cx -= g * ddx
-                cz -= g * ddz
+            cx, cz = _bed_normal(i, pos, kind, start, nbr, h, periodic, px, pz)
             c = math.sqrt(cx * cx + cz * cz)
             if c > 0.0:
                 bnrm[i, 0] = cx / c
