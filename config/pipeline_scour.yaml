@@ -30,4 +30,5 @@ isph_twin:
       bed_depth: 0.1        # [m]
       ramp_time: 1.0        # [s]
       onset: sumer2001      # scour breaks out once the current passes Sumer et al. 2001's U_cr
-      onset_rows: 3         # [spacings] the tunnel that the onset opens under the pipe
+      onset_depth: 0.015    # [m] the tunnel that the onset opens under the pipe (0.3 D: 3 rows
+                            # at D/dx = 10; a length, the same at every resolution)

@@ -350,10 +350,12 @@ PARAMS = {p.name: p for p in [
        'under the pipe once the mean current exceeds the critical velocity of Sumer, '
        'Truelsen, Sichmann & Fredsoe (2001) for its embedment; none leaves the onset to the '
        'resolved flow and piping.', choices=('sumer2001', 'none')),
-    _p('pipeline.onset_rows', 'spacings', 3,
-       'Thickness of the tunnel the onset opens: the sand within this many spacings of the '
-       'underside of the pipe is piped away (3: the fewest particle rows through which the model '
-       'carries a gap flow; one row carries none).', 1, 50),
+    _p('pipeline.onset_depth', 'm', 0.015,
+       'Depth of the tunnel the onset opens: the sand within this distance of the underside '
+       'of the pipe is piped away. A length, not a number of rows, so that every resolution '
+       'starts from the same tunnel (0.015 m = 0.3 D: 3 rows at D/dx = 10, the fewest through '
+       'which the model carries a gap flow; one row carries none). Where it is under 3 '
+       'spacings, 3 spacings are opened.', 1e-4, 10.0),
     _p('pipeline.approach', '-', 'log_law',
        'Approach flow of the current: log_law relaxes the water over the fixed bed across the '
        'periodic seam towards the shape of the log law of a rough bed (k_s = 2.5 d), keeping '

@@ -236,6 +236,26 @@ def test_onset_opens_a_tunnel_when_the_current_passes_sumers_velocity():
     assert case.onset_time == saved['scalars']['onset_time']
 
 
+def test_the_onset_opens_the_same_tunnel_at_every_resolution():
+    """``pipeline.onset_depth`` is a length: at D/dx = 10 and 20 the onset opens the sand to
+    the same depth below the pipe (0.015 m = 3 and 6 rows), sand conserved; at D/dx = 5 it
+    opens the 3 rows the model needs to carry a gap flow (0.03 m), as the case reports."""
+    depth = {}
+    for dx in (0.005, 0.0025, 0.01):
+        case = build('pipeline_scour', _cfg(**{'solver.dx': dx, 'pipeline.water_depth': 0.1,
+                                               'pipeline.length': 0.4,
+                                               'pipeline.sand_upstream': 0.1,
+                                               'pipeline.sand_downstream': 0.15,
+                                               'pipeline.bed_depth': 0.04}))
+        n = case._open_tunnel()
+        assert n > 0 and case.bed.n_total() == case.bed.n_initial
+        depth[dx] = case.scour_below_pipe()[0]
+        assert case.info['onset_depth'] == pytest.approx(max(0.015, 3 * dx), rel=1e-12)
+    assert depth[0.005] == pytest.approx(0.015, abs=1e-9)
+    assert depth[0.0025] == pytest.approx(0.015, abs=1e-9)
+    assert depth[0.01] == pytest.approx(0.03, abs=1e-9)
+
+
 def test_no_onset_below_sumers_velocity_or_when_switched_off():
     for over in ({'pipeline.velocity': 0.09}, {'pipeline.onset': 'none'}):
         case = build('pipeline_scour', _cfg(**over))

@@ -29,6 +29,9 @@ from ..params import model_config
 # the pipeline channel's limit on water particles bordering a void, as a fraction of its water
 # (PipelineScour.limits; README "A void in the closed channel")
 VOID_FRACTION = 5e-4
+# the fewest particle rows through which the model carries a gap flow under a pipe (one row
+# carries none): the onset's tunnel is never thinner
+ONSET_MIN_ROWS = 3
 
 
 @dataclass
@@ -613,13 +616,16 @@ class PipelineScour(ScourCase):
                 x_s1, x_s0, Hw, bed.z_rough, float(cfg['pipeline.approach_time']), L)
         self.zc, self.x0c = zc, x0
         self.onset = cfg['pipeline.onset']
-        self.onset_rows = int(cfg['pipeline.onset_rows'])
+        # a length, so that every resolution starts from the same tunnel, but never under the
+        # ONSET_MIN_ROWS rows the model needs to carry a gap flow
+        self.onset_depth = max(float(cfg['pipeline.onset_depth']), ONSET_MIN_ROWS * dx)
         self.onset_time = None               # when the onset opened the tunnel (None: not yet)
         self.onset_grains = 0
         self._onset_sand = (float(cfg['sand.porosity']), float(cfg['sand.grain_density']),
                             float(rho0), float(cfg['solver.gravity']))
         info = {'D': D, 'U': self.speed, 'water_depth': Hw, 'length': L, 'bed_depth': Ds,
                 'sand_from': x_s0, 'sand_to': x_s1, 'dx': dx, 'D_over_dx': D / dx,
+                'onset_depth': self.onset_depth,
                 'reynolds': self.speed * D / nu, 'u_bc_flat': bed.u_bc_flat,
                 'fall_velocity': bed.ws,
                 'sand_particles': int(np.count_nonzero(st.kind == sph.SAND))}
@@ -679,8 +685,9 @@ class PipelineScour(ScourCase):
         return pipeline_onset_velocity(self.D, self.embedment(), *self._onset_sand)
 
     def _open_tunnel(self):
-        """The onset (``pipeline.onset``): the grains within ``pipeline.onset_rows``
-        spacings of the pipe's underside pipe away, as the breakthrough of seepage and sand
+        """The onset (``pipeline.onset``): the grains within :attr:`onset_depth`
+        (``pipeline.onset_depth``, at least :data:`ONSET_MIN_ROWS` spacings) of the pipe's
+        underside pipe away, as the breakthrough of seepage and sand
         under a pipe does. Each becomes suspended and trades places with the water particle
         nearest to the point 3 D downstream of it at mid-depth (the piped sand carried off),
         taking that particle's velocity; the water takes the grain's place at rest. Sand is
@@ -689,7 +696,7 @@ class PipelineScour(ScourCase):
         occ, site = bed._grid()
         ix, iz = np.nonzero(occ & (site >= 0))
         c = bed.centre(ix, iz)
-        reach = 0.5 * self.D + self.onset_rows * bed.dx
+        reach = 0.5 * self.D + self.onset_depth
         under = np.hypot(c[:, 0], c[:, 1] - self.zc) < reach
         water = np.flatnonzero(st.kind == sph.FLUID)
         moved = 0
