@@ -46,6 +46,7 @@ import pytest
 
 from isph_twin import params
 from isph_twin.cases import build
+from isph_twin.core import sph
 from isph_twin.core.scour import critical_velocity
 
 B = 0.1
@@ -118,6 +119,34 @@ def test_jet_depth_grows_monotonically(jet):
     assert d[-1] > 0
     running_max = np.maximum.accumulate(d)
     assert np.all(running_max - d <= 0.01 + 1e-12), d
+
+
+def test_a_void_in_the_jets_supply_pipe_is_seen(jet):
+    """The jet's supply pipe is closed water (a ``no_surface`` box): the 3-s jet opened no
+    void there, and a hole of 2 spacings' radius cut out of its water is counted in the
+    step that follows and in the next steps in which the inlet adds particles (the count is
+    taken from the step's density pass, which those additions do not hide); the case
+    carries the limit."""
+    case, _ = jet
+    m, st = case.model, case.state
+    assert m.no_surface and m.void_particles() == 0
+    assert case.observe()['void_particles'] == 0.0
+    assert any(lim.key == 'void_particles' for lim in case.limits)
+    x0, x1, z0, z1 = m.no_surface[0]
+    centre = np.array([0.5 * (x0 + x1), 0.5 * (z0 + z1)])
+    hole = (st.kind == sph.FLUID) & (np.hypot(*(st.pos - centre).T) < 2.0 * case.bed.dx)
+    assert hole.sum() >= 5
+    m.remove_particles(hole)
+    seen, grown = [], []
+    for _ in range(30):
+        n = case.state.n
+        case.step()
+        seen.append(m.void_particles())
+        if case.state.n > n:
+            grown.append(seen[-1])
+    assert seen[0] >= 4, seen
+    assert grown and grown[0] >= 4, (grown, seen)
+    assert case.observe()['void_particles'] == seen[-1]
 
 
 def test_jet_below_threshold_moves_nothing():

@@ -26,8 +26,8 @@ from ..core.solver import State
 from ..core.statedict import scalar_vars
 from ..params import model_config
 
-# the pipeline channel's limit on water particles bordering a void, as a fraction of its water
-# (PipelineScour.limits; README "A void in the closed channel")
+# the limit on water particles bordering a void in closed water, as a fraction of the water
+# (ScourCase.limits; README "A void in the closed channel")
 VOID_FRACTION = 5e-4
 # the fewest particle rows through which the model carries a gap flow under a pipe (one row
 # carries none): the onset's tunnel is never thinner
@@ -175,12 +175,21 @@ class ScourCase:
     @property
     def limits(self):
         """What water in this case cannot do (:mod:`isph_twin.core.health`): move faster than
-        twice the free-fall speed over the height of the domain box."""
+        twice the free-fall speed over the height of the domain box, and, where the model has
+        closed water (``no_surface`` boxes), border a void
+        (:meth:`isph_twin.core.solver.ISPH.void_particles`)."""
         b = self.model.bounds
         g = abs(self.model.gz)
         bound = 2.0 * math.sqrt(2.0 * g * (b[3] - b[2])) if b is not None and g > 0 else math.inf
-        return [Limit('max_speed', bound,
-                      what='twice the free-fall speed over the height of the domain')]
+        limits = [Limit('max_speed', bound,
+                        what='twice the free-fall speed over the height of the domain')]
+        if self.model.no_surface:
+            # closed water (the pipeline's channel, a jet's supply pipe) opens no void: at
+            # most VOID_FRACTION of the water particles (and at least 2) may border one
+            n = int(np.count_nonzero(self.state.kind == sph.FLUID))
+            limits.append(Limit('void_particles', max(2.0, VOID_FRACTION * n),
+                                what='water particles bordering a void in closed water'))
+        return limits
 
     def observe(self, model=None):
         sc = self.bed.scour()
@@ -190,7 +199,12 @@ class ScourCase:
                 'suspended': self.bed.n_suspended(),
                 'sand_grains': self.bed.n_total(), 'drive': self.drive_value(),
                 'flux': self.current_flux(), 'bed_velocity_ratio': self.bed.last_ratio,
-                **self.loads()}
+                **self.loads(), **self._voids()}
+
+    def _voids(self):
+        """``void_particles`` where the model has closed water (``no_surface`` boxes)."""
+        return {'void_particles': float(self.model.void_particles())} if self.model.no_surface \
+            else {}
 
     def loads(self):
         """The load and seepage outputs (names in :data:`isph_twin.core.loads.LOAD_KEYS`) the
@@ -722,16 +736,6 @@ class PipelineScour(ScourCase):
         k = int(np.argmax(depth))
         return float(depth[k]), float(x[m][k])
 
-    @property
-    def limits(self):
-        """The scour cases' limits and, the channel being closed water, no void: at most
-        :data:`VOID_FRACTION` of the water particles (and at least 2) may border one
-        (:meth:`isph_twin.core.solver.ISPH.void_particles`)."""
-        n = int(np.count_nonzero(self.state.kind == sph.FLUID))
-        return super().limits + [Limit(
-            'void_particles', max(2.0, VOID_FRACTION * n),
-            what='water particles bordering a void in the closed channel')]
-
     def observe(self, model=None):
         out = super().observe(model)
         s, xs = self.scour_below_pipe()
@@ -741,7 +745,6 @@ class PipelineScour(ScourCase):
         out['body_force'] = self.inlet.force
         out['onset_velocity'] = self.onset_velocity()
         out['scour_onset'] = 0.0 if self.onset_time is None else 1.0
-        out['void_particles'] = float(self.model.void_particles())
         return out
 
 

@@ -213,6 +213,9 @@ class ISPH:
         # rows leave a gap of up to a spacing under its cap): their water and feed particles
         # always get an unknown pressure
         self.no_surface = []
+        # water particles bordering a void inside those boxes at the last step
+        # (:meth:`void_particles`)
+        self.voids = 0
         # constant-head reservoirs (x0, x1, z0, z1, head [m]): the feed particles (kind INLET,
         # fixed in place unless an inlet moves them) in the box are Dirichlet rows of the PPE at
         # the hydrostatic pressure of the head h, P = rho0 |g_z| (h - z)
@@ -375,6 +378,7 @@ class ISPH:
         self.state = st
         self._alloc()
         self._missing_normals = None
+        self.voids = 0
         self.bed_guarded = int(d.get('bed_guarded', 0))
         if hier is not None:
             self.ppe.load_state_dict(ppe, st.n, hierarchy=hier)
@@ -387,18 +391,16 @@ class ISPH:
         k = self.state.kind
         return bool(np.any((k == sph.SAND) | (k == sph.ROCK)))
 
-    def void_particles(self, ratio=VOID_RATIO):
+    def void_particles(self):
         """Water particles inside the ``no_surface`` boxes whose number density at the last
-        step was below ``ratio`` n0. There the water has no free surface, and every neighbour
-        (water, wall, bed) counts in the number density, so a particle short of a fifth of
-        its kernel borders a void: closed water that has opened a cavity, which the projection
-        cannot close and which fed the blow-up of the pipeline case at D/dx = 20 (README,
-        "A void in the closed channel"). 0 before the first step."""
-        st = self.state
-        if not self.no_surface or self.numden.shape[0] != st.n or not np.any(self.numden):
-            return 0
-        thin = (st.kind == sph.FLUID) & (self.numden < ratio * self.n0)
-        return int(np.count_nonzero(thin & self._in_no_surface()))
+        step was below :data:`VOID_RATIO` n0 (counted in the step, from the density pass, so
+        that particles added or removed after it do not hide them). There the water has no
+        free surface, and every neighbour (water, wall, bed) counts in the number density, so
+        a particle short of a fifth of its kernel borders a void: closed water that has
+        opened a cavity, which the projection cannot close and which fed the blow-up of the
+        pipeline case at D/dx = 20 (README, "A void in the closed channel"). 0 before the
+        first step and after a state is loaded."""
+        return self.voids
 
     def _in_no_surface(self):
         """Which particles lie inside one of the ``no_surface`` boxes (x0, x1, z0, z1)."""
@@ -465,7 +467,10 @@ class ISPH:
         n_surf = k.classify(st.kind, self.numden, self.nfluid, self.n0, self.beta,
                             self.status)
         if self.no_surface:
-            inside = (self.status == sph.DIRICHLET) & self._in_no_surface()
+            box = self._in_no_surface()
+            self.voids = int(np.count_nonzero(
+                box & (st.kind == sph.FLUID) & (self.numden < VOID_RATIO * self.n0)))
+            inside = (self.status == sph.DIRICHLET) & box
             if inside.any():
                 self.status[inside] = sph.ACTIVE
                 n_surf -= int(np.count_nonzero(inside))
