@@ -541,11 +541,21 @@ def nest(flat):
     return out
 
 
+# parameters that were replaced, and what replaced them (named in the error for the old name)
+REPLACED = {
+    'pipeline.onset_rows': 'pipeline.onset_depth, a length in m (the old rows times solver.dx; '
+                           '0.015 = 3 rows at the shipped dx of 0.005 m)',
+}
+
+
 def validate(values):
-    """Validate a flat dict against the declarations; unknown names are an error."""
+    """Validate a flat dict against the declarations; unknown names are an error (naming
+    the replacement of a parameter that was replaced, :data:`REPLACED`)."""
     out = {}
     for name, v in values.items():
         if name not in PARAMS:
+            if name in REPLACED:
+                raise ValueError(f'parameter {name!r} was replaced by {REPLACED[name]}')
             raise ValueError(f'unknown parameter {name!r}')
         out[name] = PARAMS[name].validate(v)
     return out

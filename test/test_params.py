@@ -37,6 +37,8 @@ def test_integers_stay_integers(tmp_path):
     ('    solver:\n      amg: multigrid\n', 'solver.amg', 'is not one of'),
     ('    solver:\n      alfa: 0.01\n', 'solver.alfa', 'unknown parameter'),
     ('    dam_brake:\n      width: 0.1\n', 'dam_brake.width', 'unknown parameter'),
+    ('    pipeline:\n      onset_rows: 3\n', 'pipeline.onset_rows',
+     'was replaced by pipeline.onset_depth'),
 ])
 def test_bad_values_are_rejected_with_the_name(tmp_path, body, name, reason):
     """Out-of-range values, a quoted number, a bad choice and unknown names raise ValueError
